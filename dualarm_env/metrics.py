@@ -1,0 +1,136 @@
+"""Smoothness measures of joint, object and action trajectories (the same ones for every policy).
+
+All signals are sampled at a constant period ``dt`` [s]; derivatives are finite differences.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from dualarm_env.exceptions import InvalidInput
+
+__all__ = [
+    "rms_joint_jerk",
+    "log_dimensionless_jerk",
+    "mean_squared_action_change",
+    "smoothness_report",
+]
+
+
+def _samples(name: str, x, min_len: int) -> np.ndarray:
+    """Finite float array of shape (T, d) with T >= min_len; raise InvalidInput otherwise."""
+    try:
+        a = np.array(x, dtype=float)
+    except (TypeError, ValueError) as e:
+        raise InvalidInput(f"{name} must be numeric; got {x!r} ({e})") from None
+    if a.ndim != 2 or a.shape[1] < 1:
+        raise InvalidInput(f"{name} must have shape (T, d) with d >= 1; got shape {a.shape}")
+    if a.shape[0] < min_len:
+        raise InvalidInput(f"{name} needs at least {min_len} samples (rows); got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        k, j = np.argwhere(~np.isfinite(a))[0]
+        raise InvalidInput(f"{name} must be finite; got {float(a[k, j])} at index ({int(k)}, {int(j)})")
+    return a
+
+
+def _dt(dt) -> float:
+    try:
+        ok = not isinstance(dt, (bool, np.bool_)) and np.ndim(dt) == 0
+        value = float(dt) if ok else math.nan
+    except (TypeError, ValueError):
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise InvalidInput(f"dt must be a finite scalar > 0 [s]; got {dt!r}")
+    return value
+
+
+def _jerk(x: np.ndarray, dt: float) -> np.ndarray:
+    """Third derivative by the forward 4-point stencil (x[k+3] - 3x[k+2] + 3x[k+1] - x[k]) / dt^3.
+
+    (T, d) -> (T-3, d). Row k is a second-order-accurate estimate at the midpoint t_k + 1.5 dt.
+    """
+    return np.diff(x, n=3, axis=0) / dt**3
+
+
+def rms_joint_jerk(q, dt) -> float:
+    """Root-mean-square joint jerk [rad/s^3].
+
+    Args:
+        q: joint positions [rad], shape (T, n), T >= 4, sampled every dt.
+        dt: sample period [s].
+
+    Returns:
+        sqrt(mean over the T-3 stencil positions and n joints of jerk^2), jerk from the forward
+        4-point stencil (q[k+3] - 3 q[k+2] + 3 q[k+1] - q[k]) / dt^3.
+    """
+    q, dt = _samples("q", q, 4), _dt(dt)
+    return float(np.sqrt(np.mean(_jerk(q, dt) ** 2)))
+
+
+def log_dimensionless_jerk(pos, dt) -> float:
+    """Log dimensionless jerk (LDLJ) of a path; more negative = less smooth.
+
+    Definition (Hogan & Sternad 2009, "Sensitivity of smoothness measures to movement duration,
+    amplitude, and arrests"; Balasubramanian et al. 2015, "On the analysis of movement
+    smoothness"):
+
+        LDLJ = -ln( D^3 / v_peak^2 * integral_0^D ||d^3x/dt^3||^2 dt ),
+
+    with D = (T - 1) dt the movement duration and v_peak the peak speed. Discretisation: speed
+    from forward differences (x[k+1] - x[k]) / dt, jerk from the forward 4-point stencil (see
+    :func:`rms_joint_jerk`), integral as sum(||jerk||^2) dt. The value is invariant to the
+    amplitude, duration, translation and rotation of the path. A minimum-jerk (quintic) point-to-
+    point movement gives -ln(720 / 1.875^2) = -ln(204.8) ~ -5.322.
+
+    Args:
+        pos: positions [m], shape (T, d) (d = 3 for the object path), T >= 4, sampled every dt.
+        dt: sample period [s].
+
+    Returns:
+        LDLJ [-]. ``+inf`` if the sampled jerk is exactly zero while the path moves (e.g. exact
+        constant velocity).
+
+    Raises:
+        InvalidInput: bad shapes / values, or the path does not move (v_peak == 0, LDLJ undefined).
+    """
+    pos, dt = _samples("pos", pos, 4), _dt(dt)
+    v_peak = float(np.max(np.linalg.norm(np.diff(pos, axis=0), axis=1)) / dt)
+    if v_peak == 0.0:
+        raise InvalidInput("pos does not move (peak speed 0 [m/s]); LDLJ is undefined")
+    duration = (pos.shape[0] - 1) * dt
+    jerk_sq_integral = float(np.sum(_jerk(pos, dt) ** 2) * dt)
+    if jerk_sq_integral == 0.0:
+        return math.inf
+    return -math.log(duration**3 / v_peak**2 * jerk_sq_integral)
+
+
+def mean_squared_action_change(actions) -> float:
+    """Mean over steps of ||a[k+1] - a[k]||^2 (squared norm = sum over action dimensions).
+
+    Args:
+        actions: policy actions, shape (T, m), T >= 2 (units of the action space).
+
+    Returns:
+        (1 / (T-1)) * sum_k sum_j (a[k+1, j] - a[k, j])^2.
+    """
+    a = _samples("actions", actions, 2)
+    return float(np.mean(np.sum(np.diff(a, axis=0) ** 2, axis=1)))
+
+
+def smoothness_report(q, pos, actions, dt) -> dict[str, float]:
+    """All three measures for one episode.
+
+    Args:
+        q: joint positions [rad], (T, n). pos: object positions [m], (T, 3).
+        actions: actions, (T', m). dt: control period [s].
+
+    Returns:
+        {"rms_joint_jerk": [rad/s^3], "ldlj": [-], "mean_squared_action_change": [action units^2]}.
+    """
+    return {
+        "rms_joint_jerk": rms_joint_jerk(q, dt),
+        "ldlj": log_dimensionless_jerk(pos, dt),
+        "mean_squared_action_change": mean_squared_action_change(actions),
+    }
