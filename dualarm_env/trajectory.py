@@ -467,6 +467,10 @@ def write_trajectory_file(path, t, Q, header: str | None = None) -> None:
             f.write("\n".join(lines) + "\n")
             f.flush()
             os.fsync(f.fileno())
+        # mkstemp creates the file 0600; give it the permissions a plain open() would.
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
