@@ -1,0 +1,2 @@
+# The constraint ablation: both arms' joint rates, no projection (the grasp usually breaks).
+action_mode: free

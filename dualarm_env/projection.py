@@ -1,0 +1,164 @@
+"""The closed-chain (master-slave) constraint as a projection of joint-velocity commands.
+
+Two hands rigidly holding one object must move with the same rigid-body twist (the paper's
+eqs. 9-11). With the geometric Jacobians ``J_l``, ``J_r`` (world frame, rows (v, w), the linear
+rows at each tool point) and ``r = p_r - p_l`` the vector from the left to the right tool point,
+the right hand's twist implied by the left hand's is ``G(r) J_l qd_l`` with
+
+    G(r) = [[I, -[r]x],
+            [0,  I   ]]        (v_r = v_l + w_l x r,  w_r = w_l)
+
+so the constraint on the stacked joint rates ``u = (qd_l, qd_r)`` is ``A u = b`` with
+``A = [G J_l, -J_r]`` (6 x 12) and ``b = -k e`` a closure feedback on the grasp error ``e`` (the
+right hand's pose error against where the grasp puts it; a zero ``k`` gives the pure constraint).
+
+Every function returns the command split as ``u = s * u_ff + u_fb``: the feed-forward part
+``u_ff`` is linear in the agent's action, ``u_fb`` is the feedback. :func:`feasible_scale` then
+picks the largest ``s`` in [0, 1] that keeps every joint within its rate and position bounds,
+so an infeasible command is slowed down as a whole and the constraint still holds: one arm is
+never clipped alone.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = [
+    "twist_transfer",
+    "damped_pinv",
+    "master_slave",
+    "object_twist",
+    "project_joint_velocities",
+    "constraint_residual",
+    "residual_scale",
+    "feasible_scale",
+]
+
+
+def twist_transfer(r) -> np.ndarray:
+    """(6, 6) matrix ``G`` moving a twist's reference point by ``r`` [m] (rows (v, w))."""
+    G = np.eye(6)
+    G[0, 4], G[0, 5] = r[2], -r[1]
+    G[1, 3], G[1, 5] = -r[2], r[0]
+    G[2, 3], G[2, 4] = r[1], -r[0]
+    return G
+
+
+def damped_pinv(J, eps: float = 0.02, lam_max: float = 0.05) -> tuple[np.ndarray, float]:
+    """Damped pseudo-inverse of a square or wide Jacobian, and its condition number.
+
+    Singular-value filtering (Maciejewski and Klein): each singular value ``sigma`` is inverted as
+    ``sigma / (sigma^2 + lam^2)`` with ``lam^2 = (1 - (sigma_min / eps)^2) lam_max^2`` when
+    ``sigma_min < eps`` and 0 otherwise, so far from singularities this is the exact inverse.
+
+    Returns ``(J_pinv, cond)``, ``cond = sigma_max / sigma_min`` (``inf`` at a singularity).
+    """
+    U, S, Vt = np.linalg.svd(J)
+    smin = S[-1]
+    lam2 = (1.0 - (smin / eps) ** 2) * lam_max**2 if smin < eps else 0.0
+    inv = S / (S * S + lam2)
+    cond = S[0] / smin if smin > 0 else np.inf
+    return (Vt.T * inv) @ U.T, float(cond)
+
+
+def master_slave(qd_l, J_l, J_r_pinv, r, fb_twist) -> tuple[np.ndarray, np.ndarray]:
+    """Slave rates from the master's (the paper's velocity constraint, with feedback).
+
+    Args:
+        qd_l: (6,) master joint rates [rad/s].
+        J_l: (6, 6) master Jacobian (world); J_r_pinv: (6, 6) damped inverse of the slave's.
+        r: (3,) left-to-right tool point vector [m].
+        fb_twist: (6,) closure feedback twist for the slave [m/s, rad/s].
+
+    Returns ``(u_ff, u_fb)``, each (12,): ``u_ff = (qd_l, J_r^+ G J_l qd_l)``,
+    ``u_fb = (0, J_r^+ fb_twist)``.
+    """
+    u_ff = np.empty(12)
+    u_ff[:6] = qd_l
+    u_ff[6:] = J_r_pinv @ (twist_transfer(r) @ (J_l @ qd_l))
+    u_fb = np.zeros(12)
+    u_fb[6:] = J_r_pinv @ fb_twist
+    return u_ff, u_fb
+
+
+def object_twist(
+    twist, J_l_pinv, J_r_pinv, r_l, r_r, fb_twist
+) -> tuple[np.ndarray, np.ndarray]:
+    """Both arms' rates for an object twist (cooperative task space).
+
+    Args:
+        twist: (6,) object twist (v of the object origin [m/s], w [rad/s]), world frame.
+        J_l_pinv, J_r_pinv: (6, 6) damped inverses of the two Jacobians.
+        r_l, r_r: (3,) vectors from the object origin to the left / right tool point [m].
+        fb_twist: (6,) closure feedback twist for the right hand.
+    """
+    u_ff = np.empty(12)
+    u_ff[:6] = J_l_pinv @ (twist_transfer(r_l) @ twist)
+    u_ff[6:] = J_r_pinv @ (twist_transfer(r_r) @ twist)
+    u_fb = np.zeros(12)
+    u_fb[6:] = J_r_pinv @ fb_twist
+    return u_ff, u_fb
+
+
+def project_joint_velocities(
+    u, J_l, J_r, r, fb_twist, damping: float = 1e-3
+) -> tuple[np.ndarray, np.ndarray]:
+    """Closest constraint-satisfying rates to ``u`` (12,) in the Euclidean joint-rate metric.
+
+    Minimises ``|u* - u|^2`` subject to ``A u* = b`` (``A = [G J_l, -J_r]``, ``b = -fb_twist``),
+    i.e. ``u* = u - A^T (A A^T + damping^2 I)^-1 (A u - b)``: each joint rate [rad/s] counts
+    alike, both arms alike. Returns ``(u_ff, u_fb)`` with ``u_ff = P u`` (the null-space
+    projection) and ``u_fb = A^T (A A^T + damping^2 I)^-1 b``.
+    """
+    A = np.empty((6, 12))
+    A[:, :6] = twist_transfer(r) @ J_l
+    A[:, 6:] = -J_r
+    AAt = A @ A.T
+    AAt[np.diag_indices(6)] += damping**2
+    W = np.linalg.solve(AAt, A)  # (6, 12) = (A A^T)^-1 A
+    u_ff = u - A.T @ (W @ u)
+    u_fb = -(W.T @ fb_twist)
+    return u_ff, u_fb
+
+
+def constraint_residual(u, J_l, J_r, r) -> np.ndarray:
+    """Relative twist ``G(r) J_l qd_l - J_r qd_r`` (6,) [m/s, rad/s] of rates ``u`` (12,).
+
+    Zero when the two hands move as one rigid body; the damped inverse leaves a residual near
+    a singularity of the slave, which :func:`residual_scale` bounds.
+    """
+    return twist_transfer(r) @ (J_l @ u[:6]) - J_r @ u[6:]
+
+
+def residual_scale(residual_ff, max_linear: float, max_angular: float) -> float:
+    """Largest ``s`` in [0, 1] with ``|s * residual_ff|`` within the linear [m/s] and angular
+    [rad/s] bounds: near a singularity the whole command slows down instead of tearing the grasp.
+    """
+    lin = float(np.linalg.norm(residual_ff[:3]))
+    ang = float(np.linalg.norm(residual_ff[3:]))
+    s = 1.0
+    if lin > max_linear:
+        s = max_linear / lin
+    if ang > max_angular:
+        s = min(s, max_angular / ang)
+    return s
+
+
+def feasible_scale(u_ff, u_fb, lo, hi, s_max: float = 1.0) -> tuple[float, np.ndarray]:
+    """Largest ``s`` in [0, s_max] with ``lo <= s u_ff + u_fb <= hi`` elementwise; and the command.
+
+    ``lo``/``hi`` (12,) are the per-joint rate bounds [rad/s] that combine the speed limit and
+    the distance to the joint limits (``lo <= 0 <= hi``). If the feedback alone violates a bound
+    it is clipped to it first, so the returned command always lies within the bounds.
+    """
+    # The feedback is a small correction; if it alone leaves the box it is clipped.
+    u_fb = np.clip(u_fb, lo, hi)
+    s = float(s_max)
+    up = u_ff > 1e-12
+    dn = u_ff < -1e-12
+    if up.any():
+        s = min(s, float(np.min((hi[up] - u_fb[up]) / u_ff[up])))
+    if dn.any():
+        s = min(s, float(np.min((lo[dn] - u_fb[dn]) / u_ff[dn])))
+    s = max(s, 0.0)
+    return s, s * u_ff + u_fb
