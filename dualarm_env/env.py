@@ -147,7 +147,7 @@ class DualArmCarryEnv(MujocoEnv):
     | rot_weight | 1.0 | weight of the orientation error term |
     | success_weight | 10.0 | success bonus |
     | action_rate_weight | 0.05 | weight of the action-rate term |
-    | joint_jerk_weight | 1e-06 | weight of the joint-jerk term |
+    | joint_jerk_weight | 2e-08 | weight of the joint-jerk term [per (rad/s^3)^2] |
     | internal_force_weight | 0.01 | weight of the internal-force term |
     | drop_weight | 50.0 | penalty when a grasp breaks |
     | success_pos_tol | 0.01 | success position tolerance [m] |
@@ -187,7 +187,7 @@ class DualArmCarryEnv(MujocoEnv):
         rot_weight: float = 1.0,
         success_weight: float = 10.0,
         action_rate_weight: float = 0.05,
-        joint_jerk_weight: float = 1e-6,
+        joint_jerk_weight: float = 2e-8,
         internal_force_weight: float = 0.01,
         drop_weight: float = 50.0,
         success_pos_tol: float = 0.01,
@@ -298,6 +298,7 @@ class DualArmCarryEnv(MujocoEnv):
         # Relative pose of the two grasp frames: right hand in the left hand's frame.
         self._l_T_r = self._l_T_obj @ self._obj_T_r
         self._dt_ctrl = self.dt
+        self._inv_dt3 = 1.0 / self._dt_ctrl**3
         self._success_rot_tol = math.radians(self.success_rot_tol_deg)
         self._q_ref = np.zeros(12)
         self._prev_action = np.zeros(self._n_act)
@@ -455,14 +456,13 @@ class DualArmCarryEnv(MujocoEnv):
         self.do_simulation(ctrl, self.frame_skip)
         self._elapsed += 1
         physics_error = self._physics_error()
-        wrench = self.grasp_wrenches()
-        broke = self._check_grip(wrench)
-        f_int = self.internal_force(wrench)
-        obs = self._get_obs(a, wrench, f_int)
-        reward, info = self._get_rew(a, wrench, f_int, broke)
-        success = info["is_success"]
-        terminated = bool(broke or (success and self.terminate_on_success))
-        truncated = physics_error is not None
+        meas = self._measure()
+        broke = self._check_grip(meas)
+        if broke:
+            meas = self._measure()  # the released hand no longer holds anything
+        obs = self._get_obs(a, meas)
+        reward, info = self._get_rew(a, meas, broke)
+        terminated = bool(broke or (info["is_success"] and self.terminate_on_success))
         info.update(
             scale=scale, cond_left=cond_l, cond_right=cond_r,
             grasp_broken=bool(not self._grasp_ok.all()), physics_error=physics_error,
@@ -470,7 +470,7 @@ class DualArmCarryEnv(MujocoEnv):
         self._prev_action = a
         if self.render_mode == "human":
             self.render()
-        return obs, reward, terminated, truncated, info
+        return obs, reward, terminated, physics_error is not None, info
 
     def _step_mujoco_simulation(self, ctrl, n_frames):
         # Gymnasium's version also runs mj_rnePostConstraint; nothing here needs cfrc_ext.
@@ -489,60 +489,80 @@ class DualArmCarryEnv(MujocoEnv):
             return "non-finite state"
         return None
 
-    def _check_grip(self, wrench: np.ndarray) -> bool:
+    def _measure(self) -> dict:
+        """Everything the observation and the reward need from the simulator, computed once."""
+        d = self.data
+        w = self.grasp_wrenches()
+        norms = np.sqrt(np.sum(w.reshape(2, 2, 3) ** 2, axis=2))  # rows: hands; cols: force, torque
+        p_l, p_r = d.site_xpos[self._site_l], d.site_xpos[self._site_r]
+        u = p_r - p_l
+        dist = math.sqrt(u @ u)
+        f_int = float(0.5 * ((w[1, :3] - w[0, :3]) @ u) / dist) if dist > 0 else 0.0
+        if self._grasp_ok.all():
+            R_l = d.site_xmat[self._site_l].reshape(3, 3)
+            R_r = d.site_xmat[self._site_r].reshape(3, 3)
+            e = u @ R_l - self._rel0[:3, 3]  # R_l^T (p_r - p_l) - its value at reset
+            gp = math.sqrt(e @ e)
+            c = 0.5 * (float(np.sum(self._rel0[:3, :3] * (R_l.T @ R_r))) - 1.0)  # cos of the angle
+            gr = math.acos(min(1.0, max(-1.0, c)))
+        else:
+            gp = gr = 0.0
+        dp, dr = self._goal_error()
+        return dict(wrench=w, norms=norms, f_int=f_int, gp=gp, gr=gr, dp=dp, dr=dr)
+
+    def _check_grip(self, meas: dict) -> bool:
         broke = False
+        norms = meas["norms"]
         for k, eq in enumerate((self._eq_l, self._eq_r)):
-            if not self._grasp_ok[k]:
-                continue
-            if (np.linalg.norm(wrench[k, :3]) > self.grip_force_limit
-                    or np.linalg.norm(wrench[k, 3:]) > self.grip_torque_limit):
+            if self._grasp_ok[k] and (norms[k, 0] > self.grip_force_limit or norms[k, 1] > self.grip_torque_limit):
                 self._grasp_ok[k] = False
                 self.data.eq_active[eq] = 0
                 broke = True
         return broke
 
-    def _get_obs(self, action: np.ndarray, wrench: np.ndarray, f_int: float) -> np.ndarray:
+    def _get_obs(self, action: np.ndarray, meas: dict) -> np.ndarray:
         d = self.data
-        dp, dr = self._goal_error()
-        gp, gr = self.grasp_error() if self._grasp_ok.all() else (0.0, 0.0)
-        self._last = (dp, dr, gp, gr)
         self._q_hist[1:] = self._q_hist[:-1]  # newest first
         self._q_hist[0] = d.qpos[:12]
-        extra = np.array([
-            np.linalg.norm(wrench[0, :3]), np.linalg.norm(wrench[1, :3]),
-            np.linalg.norm(wrench[0, 3:]), np.linalg.norm(wrench[1, 3:]),
-            f_int, gp, gr, min(self._elapsed / self.max_episode_steps, 1.0),
-        ])
+        n = meas["norms"]
+        extra = (n[0, 0], n[1, 0], n[0, 1], n[1, 1], meas["f_int"], meas["gp"], meas["gr"],
+                 min(self._elapsed / self.max_episode_steps, 1.0))
         obs = np.concatenate([
             d.qpos[:12], d.qvel[:12], d.qpos[self._obj_qpos : self._obj_qpos + 7],
-            self._goal_pos, self._goal_quat, dp, dr, extra, action,
+            self._goal_pos, self._goal_quat, meas["dp"], meas["dr"], extra, action,
         ])
         return np.clip(obs, self._obs_low, self._obs_high).astype(np.float32)
 
-    def _get_rew(self, action: np.ndarray, wrench: np.ndarray, f_int: float, broke: bool):
-        dp, dr, gp, gr = self._last
-        pos_err = float(np.linalg.norm(dp))
-        rot_err = float(np.linalg.norm(dr))
+    def _get_rew(self, action: np.ndarray, meas: dict, broke: bool):
+        dp, dr = meas["dp"], meas["dr"]
+        pos_err = math.sqrt(dp @ dp)
+        rot_err = math.sqrt(dr @ dr)
         success = bool(
             pos_err < self.success_pos_tol and rot_err < self._success_rot_tol and self._grasp_ok.all()
         )
         h = self._q_hist
-        jerk = (h[0] - 3 * h[1] + 3 * h[2] - h[3]) / self._dt_ctrl**3
+        da = action - self._prev_action
+        if self._elapsed >= 3:
+            jerk = (h[0] - 3 * h[1] + 3 * h[2] - h[3]) * self._inv_dt3
+            jerk_term = -self.joint_jerk_weight * float(jerk @ jerk) / 12.0
+        else:
+            jerk_term = 0.0
+        f_int = meas["f_int"]
         terms = {
             "reward_pos": -self.pos_weight * pos_err,
             "reward_rot": -self.rot_weight * rot_err,
             "reward_success": self.success_weight * success,
-            "reward_action_rate": -self.action_rate_weight * float(np.sum((action - self._prev_action) ** 2)),
-            "reward_joint_jerk": -self.joint_jerk_weight * float(np.mean(jerk**2)) if self._elapsed >= 3 else 0.0,
+            "reward_action_rate": -self.action_rate_weight * float(da @ da),
+            "reward_joint_jerk": jerk_term,
             "reward_internal_force": -self.internal_force_weight * abs(f_int),
             "reward_drop": -self.drop_weight * broke,
         }
         reward = float(sum(terms.values()))
-        info = dict(terms)
-        info.update(
-            is_success=success, pos_error=pos_err, rot_error=rot_err,
-            grasp_error_pos=gp, grasp_error_rot=gr, internal_force=f_int,
-            grasp_force=(float(np.linalg.norm(wrench[0, :3])), float(np.linalg.norm(wrench[1, :3]))),
+        n = meas["norms"]
+        info = dict(
+            terms, is_success=success, pos_error=pos_err, rot_error=rot_err,
+            grasp_error_pos=meas["gp"], grasp_error_rot=meas["gr"], internal_force=f_int,
+            grasp_force=(float(n[0, 0]), float(n[1, 0])),
         )
         return reward, info
 
@@ -598,8 +618,8 @@ class DualArmCarryEnv(MujocoEnv):
         self._prev_action = np.zeros(self._n_act)
         self._q_hist = np.tile(d.qpos[:12], (4, 1))
         self._elapsed = 0
-        wrench = self.grasp_wrenches()
-        return self._get_obs(self._prev_action, wrench, self.internal_force(wrench))
+        self._last_meas = self._measure()
+        return self._get_obs(self._prev_action, self._last_meas)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         if options is not None:
@@ -614,7 +634,7 @@ class DualArmCarryEnv(MujocoEnv):
             obs, info = super().reset(seed=seed, options=options)
         finally:
             self._reset_options = None
-        dp, dr, _, _ = self._last
+        dp, dr = self._last_meas["dp"], self._last_meas["dr"]
         info = dict(info, pos_error=float(np.linalg.norm(dp)), rot_error=float(np.linalg.norm(dr)),
                     object_mass=float(self.model.body_mass[self._obj_body]))
         return obs, info

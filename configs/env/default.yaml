@@ -9,7 +9,7 @@ pos_weight: 5.0
 rot_weight: 1.0
 success_weight: 10.0
 action_rate_weight: 0.05
-joint_jerk_weight: 1.0e-6
+joint_jerk_weight: 2.0e-8
 internal_force_weight: 0.01
 drop_weight: 50.0
 success_pos_tol: 0.01           # m
