@@ -22,6 +22,7 @@ __all__ = ["DualArmCarryEnv", "ACTION_MODES", "TASK_PRESETS"]
 
 ACTION_MODES = ("master", "object", "projected", "free")
 
+_SETTLE_STEPS = 100  # physics steps (0.1 s) the arms settle under the payload at reset
 _MAX_GOAL_DRAWS = 16  # redraws of a goal closer than min_goal_distance to the start
 # Largest relative twist of the hands the feed-forward command may leave [m/s], [rad/s].
 _RESIDUAL_LINEAR = 0.002
@@ -118,8 +119,9 @@ class DualArmCarryEnv(MujocoEnv):
     ``"hard"``: +-(8, 10, 8) cm, up to 25 deg. A pose is holdable when both arms reach it by IK
     from the home pose with 0.05 rad margin to every joint limit and manipulability >= 2e-4.
     The goal is redrawn (at most 16 times) while it is within ``min_goal_distance`` = 2 cm of the
-    start. Reset never runs IK unless ``start_pose`` is given. The arms start at rest at the
-    table's joint angles, the payload mass is uniform in
+    start. Reset never runs IK unless ``start_pose`` is given. The arms start at the table's
+    joint angles and settle for 0.1 s under the payload with the servos holding those angles
+    (the bar sags by about 2 mm and 0.5 deg at 0.45 kg), the payload mass is uniform in
     ``object_mass_range`` [kg] and its centre-of-mass offset uniform in
     ``[-com_offset_range, com_offset_range]^3`` [m]. ``reset(options=...)`` accepts
     ``start_pose``/``goal_pose`` (7-vectors: position [m], quaternion) and ``object_mass``
@@ -341,14 +343,14 @@ class DualArmCarryEnv(MujocoEnv):
         hi = np.minimum(v, (self._q_hi - self._q_ref) / self._dt_ctrl)
         p_l, R_l, p_r, R_r = self._ref_kinematics()
         if self.action_mode == "free":  # no projection; conditioning reported all the same
-            cond_l = P.damped_pinv(self._J_l)[1]
-            cond_r = P.damped_pinv(self._J_r)[1]
+            cond_l = P.condition_number(self._J_l)
+            cond_r = P.condition_number(self._J_r)
             return np.clip(v * action, lo, hi), 1.0, cond_l, cond_r
         fb = self._closure_feedback(p_l, R_l, p_r, R_r)
         J_r_pinv, cond_r = P.damped_pinv(self._J_r)
         mode = self.action_mode
         if mode == "master":
-            _, cond_l = P.damped_pinv(self._J_l)
+            cond_l = P.condition_number(self._J_l)
             u_ff, u_fb = P.master_slave(v * action, self._J_l, J_r_pinv, p_r - p_l, fb)
         elif mode == "object":
             J_l_pinv, cond_l = P.damped_pinv(self._J_l)
@@ -358,7 +360,7 @@ class DualArmCarryEnv(MujocoEnv):
             p_o = p_l + R_l @ self._l_T_obj[:3, 3]
             u_ff, u_fb = P.object_twist(twist, J_l_pinv, J_r_pinv, p_l - p_o, p_r - p_o, fb)
         else:  # projected
-            _, cond_l = P.damped_pinv(self._J_l)
+            cond_l = P.condition_number(self._J_l)
             u_ff, u_fb = P.project_joint_velocities(v * action, self._J_l, self._J_r, p_r - p_l, fb)
         # Near a singularity the damped inverse cannot follow exactly: slow everything down so
         # the hands' relative twist stays within the residual bounds.
@@ -611,8 +613,11 @@ class DualArmCarryEnv(MujocoEnv):
         self._goal_quat = _mat2quat(self._goal_R)
         d.mocap_pos[self._goal_mocap] = self._goal_pos
         d.mocap_quat[self._goal_mocap] = self._goal_quat
+        # Let the arms settle under the payload (0.1 s, servos holding q_start) so an episode
+        # does not start with the payload's sag transient.
+        mujoco.mj_step(m, d, nstep=_SETTLE_STEPS)
         mujoco.mj_forward(m, d)
-        self._q_ref = d.qpos[:12].copy()
+        self._q_ref = np.array(q_start, dtype=float)
         self._rel0 = self._relative_hand_pose()
         self._warn0 = int(d.warning.number.sum())
         self._prev_action = np.zeros(self._n_act)

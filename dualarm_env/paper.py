@@ -78,7 +78,7 @@ except ImportError as exc:  # matplotlib is in the "test"/"train" extras, not a 
 from . import kinematics as K
 from . import model as M
 from .exceptions import InvalidInput
-from .trajectory import AkimaJointDriver, quintic, read_trajectory_file, write_trajectory_file
+from .trajectory import AkimaJointDriver, quat_to_mat, quintic, read_trajectory_file, write_trajectory_file
 
 __all__ = [
     "Q_PAPER",
@@ -121,6 +121,11 @@ TOLERANCES = {
     "servo_joint_error": 1e-3,  # [rad]: max |q_servo - q_spline|
     "servo_ee_pos_error": 1e-3,  # [m]: max |p_servo - p_prescribed|
     "mujoco_warnings": 0,  # count: must be 0
+    "carry_grasp_error_pos": 2e-3,  # [m]: hands' relative position drift during the carry
+    "carry_grasp_error_rot": 1.0,  # [deg]: hands' relative rotation drift during the carry
+    "carry_twist_residual": 0.01,  # [m/s]: slave hand velocity vs the master's rigid-body transfer
+    "carry_final_pos_error": 0.01,  # [m]: object vs goal at the end of the carry
+    "carry_grasp_breaks": 0,  # count: must be 0
 }
 
 
@@ -504,11 +509,117 @@ def step3_multibody(out: Path, quick: bool = False) -> dict:
 
 
 # ----------------------------------------------------------------------------------------------
+# Step 4: the dual-arm carry (master along the quintic, slave by the closed-chain constraint)
+# ----------------------------------------------------------------------------------------------
+
+CARRY_SEED = 0  # env seed of the carry's start and goal poses (from the default task table)
+
+
+def _site_velocity(m, d, site: int) -> np.ndarray:
+    """World-frame (v, w) of a site (mj_objectVelocity returns (w, v))."""
+    vel = np.zeros(6)
+    mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, site, vel, 0)
+    return np.concatenate([vel[3:], vel[:3]])
+
+
+def step4_carry(out: Path, quick: bool = False) -> dict:
+    """Both arms carry the bar in ``DualArmCarry-v0``: the master follows a quintic, the slave
+    follows through the env's master-slave projection (the paper's eqs. 9-11).
+
+    The master's quintic runs over 5 s (250 control steps at 50 Hz; ``--quick``: 2 s) from its
+    start configuration to the IK solution of the goal pose, tracked with feed-forward velocity
+    plus feedback (``QuinticJointPolicy``'s law, duration fixed to the paper's 5 s). Recorded at
+    the control rate: the object's and both hands' displacement, velocity and acceleration
+    (acceleration by central differences of MuJoCo's velocities), the grasp error, the internal
+    force and the velocity-constraint residual ``|v_r - (v_l + w_l x r)|`` measured by MuJoCo.
+    """
+    from .env import DualArmCarryEnv
+    from .policies import OBS
+
+    env = DualArmCarryEnv(action_mode="master", terminate_on_success=False,
+                          object_mass_range=(0.4, 0.4), com_offset_range=0.0)
+    obs, _ = env.reset(seed=CARRY_SEED)
+    m, d = env.model, env.data
+    duration = 2.0 if quick else 5.0
+    n = int(round(duration / env.dt))
+    t = np.arange(n + 1) * env.dt
+    goal = np.eye(4)
+    goal[:3, :3] = quat_to_mat(env.goal_pose()[1])
+    goal[:3, 3] = env.goal_pose()[0]
+    target = np.linalg.inv(K.LEFT_ARM.world_T_base) @ goal @ M.object_T_hand("left")
+    q0 = obs[OBS["q_left"]].astype(float)
+    q_goal = K.ik(K.LEFT_ARM, target, q0, restarts=0).q
+    Q, QD, _ = quintic(q0, q_goal, t)
+    sl, sr = env._site_l, env._site_r
+    rows, broken = [], 0
+    for k in range(n + 1):
+        if k > 0:
+            q = obs[OBS["q_left"]].astype(float)
+            action = (QD[k] + 5.0 * (Q[k] - q)) / env.max_joint_speed
+            obs, _, _, _, info = env.step(np.clip(action, -1, 1))
+            broken += info["grasp_broken"]
+        V_l, V_r = _site_velocity(m, d, sl), _site_velocity(m, d, sr)
+        r = d.site_xpos[sr] - d.site_xpos[sl]
+        residual = np.linalg.norm(V_r[:3] - (V_l[:3] + np.cross(V_l[3:], r)))
+        gp, gr = env.grasp_error()
+        rows.append(np.concatenate([
+            [t[k]], d.qpos[env._obj_qpos : env._obj_qpos + 3], d.qvel[env._obj_qvel : env._obj_qvel + 3],
+            d.site_xpos[sl], V_l[:3], d.site_xpos[sr], V_r[:3],
+            [gp, np.degrees(gr), env.internal_force(), residual],
+        ]))
+    R = np.array(rows)
+    obj_p, obj_v, l_p, l_v, r_p, r_v = (R[:, i : i + 3] for i in (1, 4, 7, 10, 13, 16))
+    acc = {name: np.gradient(v, env.dt, axis=0) for name, v in (("object", obj_v), ("left", l_v), ("right", r_v))}
+    data = np.column_stack([R, acc["object"], acc["left"], acc["right"]])
+    cols = (["time[s]", "obj_x[m]", "obj_y[m]", "obj_z[m]", "obj_vx[m/s]", "obj_vy[m/s]", "obj_vz[m/s]"]
+            + [f"{h}_{c}" for h in ("left", "right") for c in ("x[m]", "y[m]", "z[m]", "vx[m/s]", "vy[m/s]", "vz[m/s]")]
+            + ["grasp_error_pos[m]", "grasp_error_rot[deg]", "internal_force[N]", "twist_residual[m/s]"]
+            + [f"{h}_a{c}[m/s^2]" for h in ("obj", "left", "right") for c in "xyz"])
+    files = [_write_csv(out / "step4_carry.csv", cols, data)]
+    curves = {  # label, line style, (displacement, velocity, acceleration)
+        "object": ("-", (obj_p - obj_p[0], obj_v, acc["object"])),
+        "left hand": ("--", (l_p - l_p[0], l_v, acc["left"])),
+        "right hand": (":", (r_p - r_p[0], r_v, acc["right"])),
+    }
+    for idx, (fname, unit, title) in enumerate((
+        ("fig_carry_displacement.png", "displacement [m]", "Carry: displacement from start"),
+        ("fig_carry_velocity.png", "velocity [m/s]", "Carry: velocity"),
+        ("fig_carry_acceleration.png", "acceleration [m/s^2]", "Carry: acceleration"),
+    )):
+        series = [(label, ys[idx], style) for label, (style, ys) in curves.items()]
+        files.append(_save(_ee_figure(t, series, unit, title, "norm"), out / fname))
+    fig = Figure(figsize=(7.5, 4.6))
+    ax1 = fig.add_subplot(2, 1, 1)
+    ax1.plot(t, 1e3 * R[:, 19], label="position [mm]")
+    ax1.plot(t, R[:, 20], label="rotation [deg]")
+    ax1.set_ylabel("grasp error")
+    ax1.legend(fontsize=7)
+    ax1.grid(alpha=0.3)
+    ax2 = fig.add_subplot(2, 1, 2)
+    ax2.plot(t, R[:, 21], label="internal force [N]")
+    ax2.plot(t, 1e3 * R[:, 22], label="twist residual [mm/s]")
+    ax2.set_xlabel("time [s]")
+    ax2.legend(fontsize=7)
+    ax2.grid(alpha=0.3)
+    files.append(_save(fig, out / "fig_carry_grasp.png"))
+    final_err = float(np.linalg.norm(obj_p[-1] - goal[:3, 3]))
+    checks = {
+        "carry_grasp_error_pos": _check(R[:, 19].max(), "carry_grasp_error_pos", "m"),
+        "carry_grasp_error_rot": _check(R[:, 20].max(), "carry_grasp_error_rot", "deg"),
+        "carry_twist_residual": _check(R[:, 22].max(), "carry_twist_residual", "m/s"),
+        "carry_final_pos_error": _check(final_err, "carry_final_pos_error", "m"),
+        "carry_grasp_breaks": _check(broken, "carry_grasp_breaks", "count"),
+    }
+    return _step_result(checks, files, out, duration_s=duration, peak_internal_force_N=float(np.abs(R[:, 21]).max()),
+                        object_path_m=float(np.sum(np.linalg.norm(np.diff(obj_p, axis=0), axis=1))))
+
+
+# ----------------------------------------------------------------------------------------------
 # Driver
 # ----------------------------------------------------------------------------------------------
 
 # Steps in order; each is ``fn(out_dir: Path, quick: bool) -> dict`` with a ``passed`` entry.
-STEPS = [step1_fk, step2_trajectory, step3_multibody]
+STEPS = [step1_fk, step2_trajectory, step3_multibody, step4_carry]
 
 
 def _markdown(summary: dict) -> str:

@@ -25,6 +25,7 @@ import numpy as np
 
 __all__ = [
     "twist_transfer",
+    "condition_number",
     "damped_pinv",
     "master_slave",
     "object_twist",
@@ -42,6 +43,12 @@ def twist_transfer(r) -> np.ndarray:
     G[1, 3], G[1, 5] = -r[2], r[0]
     G[2, 3], G[2, 4] = r[1], -r[0]
     return G
+
+
+def condition_number(J) -> float:
+    """``sigma_max / sigma_min`` of ``J`` (``inf`` at a singularity)."""
+    S = np.linalg.svd(J, compute_uv=False)
+    return float(S[0] / S[-1]) if S[-1] > 0 else float("inf")
 
 
 def damped_pinv(J, eps: float = 0.02, lam_max: float = 0.05) -> tuple[np.ndarray, float]:

@@ -226,7 +226,10 @@ def test_reset_options_fix_start_goal_and_payload():
     start = np.concatenate(u.object_pose())
     goal = np.concatenate(u.goal_pose())
     obs, info = env.reset(seed=99, options=dict(start_pose=start, goal_pose=goal, object_mass=0.45, com_offset=[0.01, 0, 0]))
-    np.testing.assert_allclose(np.concatenate(u.object_pose()), start, atol=1e-9)
+    # the object starts at start_pose and then settles for 0.1 s under the payload (~2 mm sag)
+    pos, quat = u.object_pose()
+    np.testing.assert_allclose(pos, start[:3], atol=3e-3)
+    assert abs(abs(quat @ start[3:]) - 1.0) < 1e-4  # within ~1.6 deg
     np.testing.assert_allclose(np.concatenate(u.goal_pose()), goal, atol=1e-9)
     assert info["object_mass"] == pytest.approx(0.45)
     with pytest.raises(ValueError, match="unknown reset option"):

@@ -25,6 +25,10 @@ PNGS = [
     "fig9_ee_displacement.png",
     "fig10_ee_velocity.png",
     "fig11_ee_acceleration.png",
+    "fig_carry_displacement.png",
+    "fig_carry_velocity.png",
+    "fig_carry_acceleration.png",
+    "fig_carry_grasp.png",
 ]
 XYZ = [f"{c}[m]" for c in "xyz"] + [f"v{c}[m/s]" for c in "xyz"] + [f"a{c}[m/s^2]" for c in "xyz"]
 Q = [f"q{j}[rad]" for j in range(1, 7)]
@@ -36,7 +40,7 @@ CSVS = {  # name: (columns, rows)
     "step3_prescribed.csv": (["time[s]"] + Q + QD + QDD + XYZ + [f"dh_{c}" for c in XYZ], N_QUICK),
     "step3_servo.csv": (["time[s]"] + Q + [f"e{j}[rad]" for j in range(1, 7)] + XYZ + ["ee_pos_error[m]"], N_QUICK),
 }
-STEP_NAMES = ["step1_fk", "step2_trajectory", "step3_multibody"]
+STEP_NAMES = ["step1_fk", "step2_trajectory", "step3_multibody", "step4_carry"]
 
 
 @pytest.fixture(scope="module")
@@ -82,6 +86,19 @@ def test_numbers_below_thresholds(result):
     assert c["mujoco_warnings"]["value"] == 0
     assert s["step3_multibody"]["n_steps"] == paper.SIM_STEPS_QUICK
     assert s["step3_multibody"]["duration_s"] == pytest.approx(1.0)
+
+
+def test_carry_step_holds_the_grasp_and_reaches_the_goal(result):
+    out, s = result
+    c = s["step4_carry"]["checks"]
+    assert c["carry_grasp_breaks"]["value"] == 0
+    assert c["carry_grasp_error_pos"]["value"] < 2e-3
+    assert c["carry_grasp_error_rot"]["value"] < 1.0
+    assert c["carry_final_pos_error"]["value"] < 0.01
+    header, data = read_csv(out / "step4_carry.csv")
+    assert header[0] == "time[s]" and "twist_residual[m/s]" in header
+    assert data.shape == (101, len(header))  # 2 s at 50 Hz in quick mode, plus t = 0
+    assert np.all(np.isfinite(data))
 
 
 def test_summary_files(result):

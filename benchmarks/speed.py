@@ -1,0 +1,222 @@
+"""Speed and memory benchmark: kinematics, env step, physics, vector envs, resident memory.
+
+Run: ``python benchmarks/speed.py [--quick] [--out benchmarks/speed.md]``. Prints a Markdown
+table (also written to ``--out``) with the date, commit and machine; README's speed table is
+this output. ``--quick`` shortens every measurement (for a smoke test), so its numbers are noisy.
+
+Measured, all in one run on one machine:
+* D-H FK, Jacobian and an IK solve (pure numpy, :mod:`dualarm_env.kinematics`) in microseconds
+  per call, next to MuJoCo's ``mj_kinematics`` + ``mj_comPos`` + 2x ``mj_jacSite`` (what the
+  env's projection uses) on the same model;
+* ``DualArmCarry-v0`` steps per second in ``master`` mode, no rendering, random actions; the
+  raw physics throughput of the same model at the same frame skip (``mj_step`` with
+  ``nstep=20`` alone) and the ratio; the projection's cost per step; reset time;
+* Gymnasium's ``Pusher-v5`` steps per second, for reference;
+* ``gymnasium.make_vec`` sync/async throughput for 1, 2 and 4 envs (total steps per second);
+* resident memory growth over 200k env steps (``--quick``: 20k).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import os
+import platform
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import gymnasium as gym  # noqa: E402
+import mujoco  # noqa: E402
+
+import dualarm_env  # noqa: E402,F401
+from dualarm_env import kinematics as K  # noqa: E402
+from dualarm_env import model as M  # noqa: E402
+
+
+def per_call_us(fn, n: int, repeat: int = 3) -> float:
+    """Best of ``repeat`` runs of ``n`` calls, microseconds per call."""
+    fn()
+    best = np.inf
+    for _ in range(repeat):
+        t = time.perf_counter()
+        for _ in range(n):
+            fn()
+        best = min(best, (time.perf_counter() - t) / n)
+    return best * 1e6
+
+
+def rss_mb() -> float:
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def kinematics_rows(n: int) -> list[tuple[str, float]]:
+    rng = np.random.default_rng(0)
+    arm = K.LEFT_ARM
+    q = rng.uniform(arm.q_min, arm.q_max)
+    q_home = M.home_configuration()[0]
+    target = K.fk(arm, q_home + 0.1)
+    m = mujoco.MjModel.from_xml_path(str(M.SCENE_PATH))
+    d = mujoco.MjData(m)
+    jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    sl = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "left/ee")
+    sr = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "right/ee")
+
+    def mj_both():
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_jacSite(m, d, jacp, jacr, sl)
+        mujoco.mj_jacSite(m, d, jacp, jacr, sr)
+
+    return [
+        ("D-H FK, one arm (numpy) [us/call]", per_call_us(lambda: K.fk(arm, q), n)),
+        ("D-H Jacobian, one arm (numpy) [us/call]", per_call_us(lambda: K.jacobian(arm, q), n)),
+        ("D-H FK + Jacobian, both arms (numpy) [us/call]",
+         per_call_us(lambda: (K.fk(arm, q), K.jacobian(arm, q), K.fk(K.RIGHT_ARM, -q), K.jacobian(K.RIGHT_ARM, -q)), n)),
+        ("IK solve, one arm, target 0.1 rad from the seed [us/call]",
+         per_call_us(lambda: K.ik(arm, target, q_home, restarts=0), max(n // 20, 10))),
+        ("MuJoCo mj_kinematics + mj_comPos + 2x mj_jacSite (both arms) [us/call]", per_call_us(mj_both, n)),
+    ]
+
+
+def env_rows(n_steps: int) -> list[tuple[str, float]]:
+    env = gym.make("DualArmCarry-v0").unwrapped
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, (n_steps, 6))
+
+    def run_env():
+        env.reset(seed=1)
+        t = time.perf_counter()
+        for a in actions:
+            _, _, term, trunc, _ = env.step(a)
+            if term or trunc:
+                env.reset()
+        return n_steps / (time.perf_counter() - t)
+
+    sps = max(run_env() for _ in range(3))
+    m, d = env.model, env.data
+    env.reset(seed=1)
+
+    def run_physics():
+        t = time.perf_counter()
+        for _ in range(n_steps):
+            mujoco.mj_step(m, d, nstep=env.frame_skip)
+        return n_steps / (time.perf_counter() - t)
+
+    raw = max(run_physics() for _ in range(3))
+    env.reset(seed=1)
+    proj = per_call_us(lambda: env._joint_rates(actions[0]), 2000)
+    reset_ms = per_call_us(lambda: env.reset(), 200) / 1e3
+    return [
+        ("DualArmCarry-v0 env steps/s (master mode, no rendering)", sps),
+        ("raw physics: mj_step x frame_skip=20 steps/s (same model)", raw),
+        ("env / raw physics ratio (target >= 0.70)", sps / raw),
+        ("projection cost per step (master mode) [us]", proj),
+        ("reset time [ms]", reset_ms),
+    ]
+
+
+def pusher_row(n_steps: int) -> tuple[str, float]:
+    env = gym.make("Pusher-v5").unwrapped
+    env.reset(seed=0)
+    a = np.zeros(env.action_space.shape)
+    t = time.perf_counter()
+    for _ in range(n_steps):
+        env.step(a)
+    return ("Gymnasium Pusher-v5 steps/s (reference)", n_steps / (time.perf_counter() - t))
+
+
+def vector_rows(n_steps: int) -> list[tuple[str, float]]:
+    rows = []
+    for mode in ("sync", "async"):
+        for n in (1, 2, 4):
+            venv = gym.make_vec("DualArmCarry-v0", num_envs=n, vectorization_mode=mode)
+            venv.reset(seed=0)
+            rng = np.random.default_rng(0)
+            acts = rng.uniform(-1, 1, (n_steps // n, n, 6))
+            venv.step(acts[0])
+            t = time.perf_counter()
+            for a in acts:
+                venv.step(a)
+            rows.append((f"make_vec {mode}, {n} envs: total steps/s", len(acts) * n / (time.perf_counter() - t)))
+            venv.close()
+    return rows
+
+
+def memory_row(n_steps: int) -> tuple[str, float]:
+    env = gym.make("DualArmCarry-v0")
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(2000):  # warm up caches and allocator
+        _, _, term, trunc, _ = env.step(rng.uniform(-1, 1, 6))
+        if term or trunc:
+            env.reset()
+    before = rss_mb()
+    for _ in range(n_steps):
+        _, _, term, trunc, _ = env.step(rng.uniform(-1, 1, 6))
+        if term or trunc:
+            env.reset()
+    return (f"resident memory growth over {n_steps // 1000}k steps [MB] (target < 20)", rss_mb() - before)
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, MuJoCo {mujoco.__version__}, Gymnasium {gym.__version__}"
+
+
+def commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip() or "unknown"
+    except OSError:
+        return "unknown"
+
+
+def main(argv=None) -> str:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="short runs (smoke test; noisy numbers)")
+    ap.add_argument("--out", type=Path, default=None, help="also write the Markdown table here")
+    args = ap.parse_args(argv)
+    scale = 0.1 if args.quick else 1.0
+    rows = kinematics_rows(int(5000 * scale))
+    rows += env_rows(int(5000 * scale))
+    rows.append(pusher_row(int(5000 * scale)))
+    rows += vector_rows(int(4000 * scale))
+    rows.append(memory_row(int(200_000 * scale)))
+    lines = [
+        f"Measured {datetime.date.today().isoformat()} at commit {commit()} on {machine()}"
+        + (" (--quick: short runs)" if args.quick else "") + ".",
+        "",
+        "| measurement | value |",
+        "|---|---|",
+    ]
+    lines += [f"| {name} | {value:,.3g} |" if value < 100 else f"| {name} | {value:,.0f} |" for name, value in rows]
+    text = "\n".join(lines) + "\n"
+    print(text)
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(text)
+    return text
+
+
+if __name__ == "__main__":
+    main()
