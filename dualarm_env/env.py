@@ -283,6 +283,9 @@ class DualArmCarryEnv(MujocoEnv):
         self._nominal_mass = float(m.body_mass[self._obj_body])
         self._nominal_inertia = m.body_inertia[self._obj_body].copy()
         self._nominal_ipos = m.body_ipos[self._obj_body].copy()
+        # The compiler marks a body whose inertial frame is its own frame as "same frame" and then
+        # ignores body_ipos; the payload's centre-of-mass offset needs it read.
+        m.body_sameframe[self._obj_body] = 0
         self._q_lo = np.concatenate([K.LEFT_ARM.q_min, K.RIGHT_ARM.q_min])
         self._q_hi = np.concatenate([K.LEFT_ARM.q_max, K.RIGHT_ARM.q_max])
         self._ctrl_lo, self._ctrl_hi = m.actuator_ctrlrange[:, 0].copy(), m.actuator_ctrlrange[:, 1].copy()
@@ -459,9 +462,7 @@ class DualArmCarryEnv(MujocoEnv):
         self._elapsed += 1
         physics_error = self._physics_error()
         meas = self._measure()
-        broke = self._check_grip(meas)
-        if broke:
-            meas = self._measure()  # the released hand no longer holds anything
+        broke = self._check_grip(meas)  # on a break, obs and info keep the wrench that broke it
         obs = self._get_obs(a, meas)
         reward, info = self._get_rew(a, meas, broke)
         terminated = bool(broke or (info["is_success"] and self.terminate_on_success))

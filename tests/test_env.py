@@ -326,3 +326,19 @@ def test_rgb_render_shows_arms_and_object():
     depth.reset(seed=0)
     d = depth.render()
     assert d.shape == (48, 64) and np.all(np.isfinite(d)) and d.std() > 0
+
+
+def test_payload_mass_and_com_offset_take_effect():
+    env = make()
+    u = env.unwrapped
+    env.reset(seed=0, options=dict(object_mass=0.6, com_offset=[0.03, -0.01, 0.0]))
+    body = u._obj_body
+    R = u.data.xmat[body].reshape(3, 3)
+    np.testing.assert_allclose(u.data.xipos[body] - u.data.xpos[body], R @ [0.03, -0.01, 0.0], atol=1e-12)
+    assert u.model.body_mass[body] == pytest.approx(0.6)
+    # the hands now carry the heavier payload: vertical grasp forces add up to about its weight
+    u.data.qvel[:] = 0
+    for _ in range(25):
+        env.step(np.zeros(6))
+    w = u.grasp_wrenches()
+    assert w[:, 2].sum() == pytest.approx(0.6 * 9.81, rel=0.05)
