@@ -1,0 +1,328 @@
+"""train/benchmark.py: a tiny benchmark run and the consistency of its outputs, errors, ablation, payload sweep.
+
+CI-sized: 2 policies x 3 episodes for the main run (subprocess, 2 workers), 1 episode for the
+other modes (in-process, 1 worker); learned policies are untrained 16x16 SAC models.
+"""
+
+import csv
+import math
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+pytest.importorskip("matplotlib")
+pytest.importorskip("stable_baselines3")
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from train import benchmark as B  # noqa: E402
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+FLOAT = re.compile(r"-?\d+(?:\.\d+)?(?:e[-+]?\d+)?")
+
+
+def read_csv(path: Path) -> list[dict]:
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def md_table(text: str) -> tuple[list[str], list[list[str]]]:
+    """(header cells, row cells) of the Markdown table in text."""
+    lines = [[c.strip() for c in ln.strip().strip("|").split("|")] for ln in text.splitlines() if ln.startswith("|")]
+    return lines[0], lines[2:]
+
+
+def md_rows(text: str) -> dict[str, list[dict]]:
+    """Table rows as {header: cell} dicts, grouped by their first cell."""
+    heads, rows = md_table(text)
+    out = {}
+    for cells in rows:
+        out.setdefault(cells[0], []).append(dict(zip(heads, cells)))
+    return out
+
+
+def assert_close(text: str, value: str):
+    """A Markdown number (4 significant digits) against the CSV's full-precision one."""
+    assert float(text) == pytest.approx(float(value), rel=1e-3, abs=1e-12), (text, value)
+
+
+def run_cli(args, timeout=120):
+    return subprocess.run([sys.executable, str(ROOT / "train" / "benchmark.py"), *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+# ------------------------------------------------------------------------------ statistics
+def test_wilson_interval_known_values():
+    # exact Wilson score bounds, z = 1.959964 (the 97.5% normal quantile)
+    assert B.wilson_interval(95, 100) == pytest.approx((0.888250, 0.978456), abs=1e-5)
+    assert B.wilson_interval(50, 100) == pytest.approx((0.403832, 0.596168), abs=1e-5)
+    assert B.wilson_interval(1, 2) == pytest.approx((0.094531, 0.905469), abs=1e-5)
+    assert B.wilson_interval(3, 3) == pytest.approx((0.438503, 1.0), abs=1e-5)
+    assert B.wilson_interval(0, 3) == (0.0, pytest.approx(0.561497, abs=1e-5))
+    assert B.wilson_interval(0, 0) == (0.0, 1.0)
+    with pytest.raises(ValueError):
+        B.wilson_interval(4, 3)
+
+
+# ------------------------------------------------------------------------------ the main run
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench")
+    t = time.time()
+    r = run_cli(["--policies", "joint,random", "--episodes", "3", "--workers", "2", "--out", str(out)])
+    assert r.returncode == 0, r.stdout + r.stderr
+    return out, r.stdout, time.time() - t
+
+
+def test_outputs_exist_and_pngs_are_pngs(small_run):
+    out, stdout, _ = small_run
+    for name in ("summary.md", "summary.csv", "episodes.csv", "metrics.png", "curves_joint.png", "curves_random.png"):
+        assert (out / name).is_file(), name
+    for png in out.glob("*.png"):
+        assert png.read_bytes()[:8] == PNG_MAGIC, png
+    assert (out / "summary.md").read_text().strip() in stdout  # the table is printed too
+
+
+def test_episode_records_share_seeds_and_have_no_nan(small_run):
+    out, _, _ = small_run
+    rows = read_csv(out / "episodes.csv")
+    assert list(rows[0]) == list(B.EPISODE_FIELDS)
+    assert len(rows) == 6
+    seeds = {p: [int(r["seed"]) for r in rows if r["policy"] == p] for p in ("joint", "random")}
+    assert seeds["joint"] == seeds["random"] == [B.SEED_BASE + i for i in range(3)]
+    for r in rows:
+        assert all(v.lower() not in ("nan", "inf", "-inf", "none") for v in r.values()), r
+        assert r["success"] in ("True", "False") and r["grasp_broken"] in ("True", "False")
+        if r["success"] == "True":
+            assert float(r["time_to_success"]) == pytest.approx(int(r["steps"]) * 0.02)
+        else:
+            assert r["time_to_success"] == ""
+        assert float(r["peak_internal_force"]) >= float(r["mean_internal_force"]) >= 0
+        assert float(r["path_length"]) > 0 and float(r["joint_energy"]) >= 0
+    # the scripted carry succeeds on the default task; random actions do not
+    assert all(r["success"] == "True" for r in rows if r["policy"] == "joint")
+    assert all(r["success"] == "False" and r["steps"] == "250" for r in rows if r["policy"] == "random")
+
+
+def test_summary_matches_episodes_and_markdown(small_run):
+    out, _, _ = small_run
+    episodes = read_csv(out / "episodes.csv")
+    summary = {r["policy"]: r for r in read_csv(out / "summary.csv")}
+    table = md_rows((out / "summary.md").read_text())
+    assert set(summary) == set(table) == {"joint", "random"}
+    for policy, s in summary.items():
+        eps = [r for r in episodes if r["policy"] == policy]
+        succ = sum(r["success"] == "True" for r in eps)
+        assert int(s["episodes"]) == len(eps) == 3
+        assert int(s["successes"]) == succ
+        assert int(s["grasp_breaks"]) == sum(r["grasp_broken"] == "True" for r in eps)
+        rate, lo, hi = float(s["success_rate"]), float(s["ci_low"]), float(s["ci_high"])
+        assert rate == succ / 3 and lo <= rate <= hi
+        assert (lo, hi) == pytest.approx(B.wilson_interval(succ, 3))
+        vals = [float(r["final_pos_error"]) for r in eps]
+        assert float(s["final_pos_error_mean"]) == pytest.approx(np.mean(vals))
+        assert float(s["final_pos_error_std"]) == pytest.approx(np.std(vals, ddof=1))
+        # the Markdown row shows the same numbers
+        (cell,) = table[policy]
+        assert cell["success"] == f"{succ}/3"
+        shown = FLOAT.findall(cell["success rate [95% CI]"])
+        for text, key in zip(shown, ("success_rate", "ci_low", "ci_high")):
+            assert_close(text, s[key])
+        assert int(cell["grasp breaks"]) == int(s["grasp_breaks"])
+        for key, head in B.METRICS:
+            text = cell[head]
+            if s[f"{key}_mean"] == "":
+                assert text == "-"
+                continue
+            n = re.search(r"\(n=(\d+)\)", text)
+            assert (int(n.group(1)) if n else 3) == int(s[f"{key}_n"])
+            nums = FLOAT.findall(re.sub(r"\(n=\d+\)", "", text))
+            assert_close(nums[0], s[f"{key}_mean"])
+            if s[f"{key}_std"] != "":
+                assert_close(nums[1], s[f"{key}_std"])
+
+
+def test_header_and_timing(small_run):
+    out, _, wall = small_run
+    head = (out / "summary.md").read_text().splitlines()[0]
+    for part in ("commit", "cores", "3 episodes", "task 'default'", f"seeds {B.SEED_BASE}..{B.SEED_BASE + 2}"):
+        assert part in head, (part, head)
+    assert wall < 90
+
+
+def test_in_process_single_worker_gives_the_same_episodes(small_run, tmp_path):
+    out, _, _ = small_run
+    res = B.main(["--policies", "joint,random", "--episodes", "3", "--workers", "1", "--out", str(tmp_path), "--no-plots"])
+    assert not list(tmp_path.glob("*.png"))
+    assert (tmp_path / "episodes.csv").read_text() == (out / "episodes.csv").read_text()
+    assert [r["policy"] for r in res["summary"]] == ["joint", "random"]
+
+
+# ------------------------------------------------------------------------------ errors before running
+def test_unknown_policy_errors_fast_and_lists_the_valid_names(tmp_path):
+    t = time.time()
+    with pytest.raises(B.BenchmarkError, match=r"unknown policy 'nope'.*joint, cartesian, random"):
+        B.main(["--policies", "joint,nope", "--out", str(tmp_path / "out")])
+    assert time.time() - t < 5
+    assert not (tmp_path / "out").exists()  # nothing ran, nothing written
+
+
+def test_cli_reports_errors_without_a_traceback():
+    r = run_cli(["--policies", "nope", "--episodes", "1"])
+    assert r.returncode == 1
+    assert "error: unknown policy 'nope'" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_missing_model_zip_is_named(tmp_path):
+    missing = tmp_path / "nothing" / "model.zip"
+    with pytest.raises(B.BenchmarkError, match=re.escape(str(missing)) + ".*does not exist"):
+        B.main(["--policies", str(missing), "--out", str(tmp_path / "out")])
+
+
+@pytest.mark.parametrize("args, pattern", [
+    (["--episodes", "0"], r"--episodes=0"),
+    (["--episodes", "-3"], r"--episodes=-3"),
+    (["--seed-base", "-1"], r"--seed-base=-1"),
+    (["--mass", "-0.2"], r"--mass=-0.2"),
+    (["--mass", "nan"], r"--mass=nan"),
+    (["--com-offset", "0", "inf", "0"], r"--com-offset"),
+    (["--workers", "0"], r"--workers=0"),
+    (["--payload-sweep", "--mass", "0.4"], r"cannot be combined with --payload-sweep"),
+    (["--ablation", "--action-mode", "free"], r"cannot be combined with --ablation"),
+    (["--policies", "joint", "--action-mode", "object"], r"'joint'.*does not support --action-mode 'object'.*master, projected"),
+    (["--policies", "cartesian", "--action-mode", "projected"], r"'cartesian'.*object, master"),
+    (["--policies", "joint,joint"], r"listed twice"),
+    (["--policies", "joint,,random"], r"empty name"),
+    (["--ablation", "--policies", "cartesian"], r"12-D"),
+])
+def test_malformed_options_error_before_running(args, pattern, tmp_path):
+    with pytest.raises(B.BenchmarkError, match=pattern):
+        B.main(args + ["--out", str(tmp_path / "out")])
+    assert not (tmp_path / "out").exists()
+
+
+# ------------------------------------------------------------------------------ learned policies
+def _save_tiny_sac(run_dir: Path, env_kwargs: dict, env=None, normalize=True, config=True) -> Path:
+    """An untrained 16x16 SAC in a train.py-style run folder (model.zip, vecnormalize.pkl, config.yaml)."""
+    import gymnasium as gym
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    run_dir.mkdir(parents=True)
+    env = env or B.make_env(env_kwargs, 250)
+    venv = DummyVecEnv([lambda: env])
+    if normalize:
+        venv = VecNormalize(venv, norm_reward=False)
+        venv.save(str(run_dir / "vecnormalize.pkl"))
+    SAC("MlpPolicy", venv, policy_kwargs=dict(net_arch=[16, 16]), buffer_size=10, seed=0).save(run_dir / "model.zip")
+    if config:
+        cfg = dict(algo="sac", env_id="DualArmCarry-v0", env_kwargs=env_kwargs, max_episode_steps=env_kwargs.get("max_episode_steps"))
+        (run_dir / "config.yaml").write_text(yaml.safe_dump(cfg))
+    assert isinstance(env, gym.Env)
+    return run_dir
+
+
+def test_model_with_the_wrong_observation_space_names_both_shapes(tmp_path):
+    import gymnasium as gym
+
+    run = _save_tiny_sac(tmp_path / "pendulum", {}, env=gym.make("Pendulum-v1"), normalize=False, config=False)
+    with pytest.raises(B.BenchmarkError, match=r"observation space has shape \(3,\).*observation shape \(58,\)"):
+        B.main(["--policies", str(run / "model.zip"), "--out", str(tmp_path / "out")])
+    # a 6-D master policy where the ablation needs 12-D actions, given explicitly
+    master = _save_tiny_sac(tmp_path / "master_run", {"action_mode": "master"}, normalize=False)
+    with pytest.raises(B.BenchmarkError, match="12-D"):
+        B.main(["--ablation", "--policies", str(master), "--out", str(tmp_path / "out")])
+
+
+def test_learned_policies_shipped_and_from_a_path(tmp_path, monkeypatch):
+    shipped = tmp_path / "policies"
+    _save_tiny_sac(shipped / "sac_tiny", {"action_mode": "master", "max_episode_steps": 20})
+    monkeypatch.setattr(B, "POLICY_DIR", shipped)
+    user = _save_tiny_sac(tmp_path / "runs" / "my_run", {"action_mode": "object", "max_episode_steps": 20,
+                                                         "task": "hard"}, normalize=False)
+    res = B.main(["--policies", f"joint,sac_tiny,{user / 'model.zip'}", "--episodes", "1", "--workers", "1",
+                  "--out", str(tmp_path / "out"), "--no-plots"])
+    rows = {r["policy"]: r for r in res["summary"]}
+    assert set(rows) == {"joint", "sac_tiny", "my_run"}
+    assert rows["sac_tiny"]["action_mode"] == "master" and rows["my_run"]["action_mode"] == "object"
+    eps = {r["policy"]: r for r in res["episodes"]}
+    assert eps["sac_tiny"]["steps"] <= 20 and eps["my_run"]["steps"] <= 20  # their training time limit
+    assert {r["seed"] for r in res["episodes"]} == {B.SEED_BASE}
+    # the default policy list picks the shipped folder up (between the scripted ones and random)
+    out = B.main(["--episodes", "1", "--workers", "1", "--out", str(tmp_path / "out2"), "--no-plots",
+                  "--seed-base", "5"])
+    assert [r["policy"] for r in out["summary"]] == ["joint", "cartesian", "sac_tiny", "random"]
+
+
+def test_no_shipped_policies_is_a_note(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(B, "POLICY_DIR", tmp_path / "empty")
+    res = B.main(["--episodes", "1", "--workers", "1", "--out", str(tmp_path / "out"), "--no-plots"])
+    assert [r["policy"] for r in res["summary"]] == ["joint", "cartesian", "random"]
+    assert "no shipped learned policies" in capsys.readouterr().out
+
+
+# ------------------------------------------------------------------------------ ablation and payload sweep
+def test_ablation_run(tmp_path):
+    out = tmp_path / "abl"
+    res = B.main(["--ablation", "--policies", "joint", "--episodes", "1", "--workers", "1", "--out", str(out)])
+    for name in ("ablation.md", "ablation.csv", "ablation_episodes.csv"):
+        assert (out / name).is_file()
+    rows = read_csv(out / "ablation.csv")
+    assert [(r["policy"], r["mode"], r["projection"]) for r in rows] == [("joint", "projected", "on"), ("joint", "free", "off")]
+    eps = read_csv(out / "ablation_episodes.csv")
+    assert [(r["mode"], int(r["seed"])) for r in eps] == [("projected", B.SEED_BASE), ("free", B.SEED_BASE)]
+    for r in rows:
+        e = [x for x in eps if x["mode"] == r["mode"]]
+        assert int(r["successes"]) == sum(x["success"] == "True" for x in e)
+        assert int(r["grasp_breaks"]) == sum(x["grasp_broken"] == "True" for x in e)
+        assert float(r["peak_internal_force_mean"]) == pytest.approx(float(e[0]["peak_internal_force"]))
+    assert rows[0]["successes"] == "1" and rows[0]["grasp_breaks"] == "0"  # the projection keeps the grasp
+    table = md_rows((out / "ablation.md").read_text())
+    assert len(table["joint"]) == 2
+    assert res["ablation"] is not None and res["summary"] is None
+    assert not (out / "summary.csv").exists()
+
+
+def test_payload_sweep_run(tmp_path):
+    out = tmp_path / "pay"
+    res = B.main(["--payload-sweep", "--policies", "joint", "--episodes", "1", "--workers", "1", "--out", str(out)])
+    for name in ("payload.md", "payload.csv", "payload_episodes.csv"):
+        assert (out / name).is_file()
+    rows = read_csv(out / "payload.csv")
+    masses = [float(r["mass"]) for r in rows]
+    lo, hi = B.env_defaults()["object_mass_range"]
+    assert masses == pytest.approx([0.5 * (lo + hi), 0.2, 0.6, 0.8, 0.5 * (lo + hi), 0.5 * (lo + hi)])
+    assert [r["com_offset"] for r in rows][-2:] == ["0.04 0.0 0.0", "0.0 0.04 0.0"]
+    assert [r["in_training_range"] for r in rows] == ["True"] + ["False"] * 5
+    eps = read_csv(out / "payload_episodes.csv")
+    assert len(eps) == 6 and {int(r["seed"]) for r in eps} == {B.SEED_BASE}
+    for r in rows:
+        (e,) = [x for x in eps if x["payload"] == r["payload"]]
+        assert r["successes"] == ("1" if e["success"] == "True" else "0")
+        assert float(r["final_pos_error_mean"]) == pytest.approx(float(e["final_pos_error"]))
+    assert len(md_rows((out / "payload.md").read_text())["joint"]) == 6
+    assert len(res["payload"]) == 6
+    # a heavier payload pulls harder on the hands: same task, more internal force
+    force = {r["payload"]: float(r["peak_internal_force_mean"]) for r in rows}
+    assert force["mass 0.8 kg"] > force["reference"] > force["mass 0.2 kg"]
+
+
+def test_same_task_for_every_fixed_payload():
+    env = B.make_env({}, 250)
+    obs = []
+    for mass in (0.2, 0.8):
+        o, _ = env.reset(seed=B.SEED_BASE, options=B._payload_options(dict(mass=mass, com_offset=None), B.SEED_BASE,
+                                                                       dict(object_mass_range=(0.3, 0.5), com_offset_range=0.02)))
+        obs.append(o)
+    np.testing.assert_array_equal(obs[0][31:38], obs[1][31:38])  # the same goal
+    # the same start pose from the table; the arms settle under the payload at reset (a sag of < 1 cm)
+    assert np.linalg.norm(obs[0][24:27] - obs[1][24:27]) < 0.01
+    assert math.isfinite(float(obs[0][24]))
