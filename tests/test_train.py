@@ -1,0 +1,365 @@
+"""train/train.py: smoke runs of SAC/TD3/PPO, resume, Ctrl-C, config validation, bad model files.
+
+CI-sized: episodes are cut to 50 steps (reserved config key ``max_episode_steps``), networks to
+64x64, runs to a few hundred steps.
+"""
+
+import shutil
+import signal
+import subprocess
+import sys
+import time
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+pytest.importorskip("stable_baselines3")
+pytest.importorskip("tensorboard")
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from train import train as T  # noqa: E402
+
+SMALL = [
+    "--hyperparams", "max_episode_steps=50",
+    "--hyperparams", "policy_kwargs.net_arch=[64, 64]",
+    "--no-progress",
+]
+ALGO_SMALL = {
+    "sac": ["--hyperparams", "learning_starts=100", "--hyperparams", "batch_size=64"],
+    "td3": ["--hyperparams", "learning_starts=100", "--hyperparams", "batch_size=64"],
+    # two subprocess envs (the shipped config) with short rollouts: 3 updates in 300 steps
+    "ppo": ["--hyperparams", "n_steps=64", "--hyperparams", "batch_size=64",
+            "--hyperparams", "policy_kwargs.net_arch={pi: [64, 64], vf: [64, 64]}"],
+}
+
+
+def run_cli(args, cwd=ROOT, timeout=150, module=False):
+    head = [sys.executable, "-m", "train.train"] if module else [sys.executable, str(ROOT / "train" / "train.py")]
+    return subprocess.run(head + args, cwd=cwd, capture_output=True, text=True, timeout=timeout)
+
+
+def only_run(parent: Path) -> Path:
+    runs = [p for p in parent.iterdir() if p.is_dir()]
+    assert len(runs) == 1, runs
+    return runs[0]
+
+
+# ------------------------------------------------------------------------------ smoke runs
+@pytest.mark.parametrize("algo", ["sac", "td3", "ppo"])
+def test_smoke_run_writes_a_complete_run_folder(algo, tmp_path):
+    args = ["--algo", algo, "--config", str(ROOT / "configs" / f"{algo}.yaml"), "--seed", "3",
+            "--total-timesteps", "300", "--eval-freq", "150", "--eval-episodes", "1",
+            "--checkpoint-freq", "150", "--run-dir", str(tmp_path), *SMALL, *ALGO_SMALL[algo]]
+    # td3 goes through `python -m train.train` from the repo root, the others run the script
+    # from another folder (the script finds dualarm_env itself).
+    proc = run_cli(args, cwd=ROOT if algo == "td3" else tmp_path, module=algo == "td3")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    run = only_run(tmp_path)
+    assert run.name.startswith(f"DualArmCarry-v0__{algo}__3__")
+
+    last = proc.stdout.strip().splitlines()[-1]
+    assert last.startswith(f"Run saved to {run}: model.zip, config.yaml")
+    for item in ("checkpoints/", "eval/", "monitor/", "tb/"):
+        assert item in last
+
+    cfg = yaml.safe_load((run / "config.yaml").read_text())
+    assert cfg["algo"] == algo and cfg["seed"] == 3 and cfg["n_timesteps"] == 300
+    assert cfg["max_episode_steps"] == 50 and cfg["env_kwargs"]["max_episode_steps"] == 50
+    assert cfg["hyperparams"]["policy_kwargs"]["net_arch"] in ([64, 64], {"pi": [64, 64], "vf": [64, 64]})
+    assert cfg["eval"] == {"freq": 150, "episodes": 1, "seed": 10003, "deterministic": True}
+    assert set(cfg["versions"]) >= {"stable_baselines3", "torch", "gymnasium", "mujoco"}
+    assert "--total-timesteps 300" in cfg["command"]
+    assert cfg["env_kwargs_effective"]["action_mode"] == "master"
+
+    model = T.load_model(algo, run / "model.zip")
+    assert model.num_timesteps >= 300
+    n_envs = cfg["n_envs"]
+    monitors = sorted((run / "monitor").glob("*.monitor.csv"))
+    assert len(monitors) == n_envs
+    assert "is_success" in monitors[0].read_text().splitlines()[1]
+    assert any((run / "tb").rglob("events.out.tfevents.*"))
+
+    ev = np.load(run / "eval" / "evaluations.npz")
+    assert list(ev["timesteps"])[:1] == [150] and "successes" in ev
+    log = (run / "eval" / "log.csv").read_text().splitlines()
+    assert log[0].startswith("timesteps,mean_reward,std_reward,success_rate")
+    assert len(log) == 1 + len(ev["timesteps"])
+    assert list((run / "checkpoints").glob("model_*_steps.zip"))
+
+    if algo in ("sac", "td3"):
+        assert (run / "replay_buffer.pkl").is_file()
+        assert len(list((run / "checkpoints").glob("model_replay_buffer_*_steps.pkl"))) == 1  # newest only
+    else:
+        assert cfg["normalize"] and n_envs == 2 and cfg["vec_env"] == "subproc"
+        assert not (run / "replay_buffer.pkl").exists()
+    # the shipped configs decide whether observations are normalized; the files must match
+    assert (run / "vecnormalize.pkl").is_file() == bool(cfg["normalize"])
+    assert bool(list((run / "checkpoints").glob("model_vecnormalize_*_steps.pkl"))) == bool(cfg["normalize"])
+
+    # load_policy: raw observations in, actions out (normalized with the run's statistics)
+    import gymnasium as gym
+
+    pol = T.load_policy(run, env=gym.make("DualArmCarry-v0"))
+    assert (pol.obs_rms is not None) == bool(cfg["normalize"])
+    obs, _ = gym.make("DualArmCarry-v0").reset(seed=0)
+    action, _ = pol.predict(obs)
+    assert action.shape == (6,) and np.all(np.abs(action) <= 1)
+    assert pol.env is not None and pol.config["algo"] == algo
+
+
+# ------------------------------------------------------------------------------ resume
+@pytest.fixture(scope="module")
+def base_run(tmp_path_factory):
+    """A 200-step SAC run (in-process), copied by the tests that change it."""
+    parent = tmp_path_factory.mktemp("base")
+    run = T.main(["--algo", "sac", "--total-timesteps", "200", "--run-dir", str(parent), "--run-name", "base",
+                  "--eval-freq", "100", "--eval-episodes", "1", "--checkpoint-freq", "100",
+                  "--hyperparams", "learning_starts=50", "--hyperparams", "batch_size=64", *SMALL])
+    return run
+
+
+def copy_run(base: Path, tmp_path: Path) -> Path:
+    dst = tmp_path / base.name
+    shutil.copytree(base, dst)
+    return dst
+
+
+def monitor_rows(run: Path) -> list[str]:
+    return (run / "monitor" / "0.monitor.csv").read_text().splitlines()
+
+
+def test_resume_continues_timesteps_buffer_and_logs(base_run, tmp_path):
+    run = copy_run(base_run, tmp_path)
+    first = T.load_model("sac", run / "model.zip")
+    assert 200 <= first.num_timesteps < 400
+    rows_before = len(monitor_rows(run))
+
+    out = T.main(["--resume", str(run), "--total-timesteps", "400", "--eval-freq", "100",
+                  "--eval-episodes", "1", "--checkpoint-freq", "100", "--no-progress"])
+    assert out == run
+    model = T.load_model("sac", run / "model.zip")
+    assert model.num_timesteps >= 400
+    model.load_replay_buffer(run / "replay_buffer.pkl")
+    assert model.replay_buffer.size() == model.num_timesteps  # 200 old + 200 new transitions
+
+    cfg = yaml.safe_load((run / "config.yaml").read_text())
+    assert cfg["n_timesteps"] == 400 and len(cfg["resumes"]) == 1
+    assert cfg["resumes"][0]["timesteps"] == first.num_timesteps
+    rows = monitor_rows(run)
+    assert len(rows) > rows_before and sum(r.startswith("#") for r in rows) == 1  # appended, one header
+    ev = np.load(run / "eval" / "evaluations.npz")
+    assert list(ev["timesteps"]) == [100, 200, 300, 400]  # earlier evaluations kept
+    assert len((run / "eval" / "log.csv").read_text().splitlines()) == 5
+    assert [p.name for p in (run / "tb").iterdir()] == ["run_1"]  # same TensorBoard run continued
+
+
+def test_resume_picks_the_newest_checkpoint_when_it_is_newer(base_run, tmp_path):
+    run = copy_run(base_run, tmp_path)
+    (run / "model.zip").unlink()
+    (run / "replay_buffer.pkl").unlink()
+    ckpt = T.latest_model(run)
+    assert ckpt.name == "model_200_steps.zip"
+    T.main(["--resume", str(run), "--total-timesteps", "264", "--eval-freq", "0", "--checkpoint-freq", "0",
+            "--no-progress"])
+    model = T.load_model("sac", run / "model.zip")
+    assert model.num_timesteps >= 264
+    model.load_replay_buffer(run / "replay_buffer.pkl")
+    # the checkpoint's buffer was loaded (an empty one would hold 64). SB3 runs callbacks after
+    # counting a step but before storing its transition, so a checkpoint buffer is one short.
+    assert model.replay_buffer.size() == model.num_timesteps - 1
+
+
+def test_resume_with_a_corrupt_model_names_the_file(base_run, tmp_path):
+    run = copy_run(base_run, tmp_path)
+    (run / "model.zip").write_bytes(b"not a zip file")
+    with pytest.raises(T.ModelLoadError, match=r"model\.zip.*not a readable SB3 model"):
+        T.main(["--resume", str(run), "--no-progress"])
+
+
+def test_resume_with_no_model_names_the_expected_path(base_run, tmp_path):
+    run = copy_run(base_run, tmp_path)
+    (run / "model.zip").unlink()
+    shutil.rmtree(run / "checkpoints")
+    with pytest.raises(T.ModelLoadError, match=r"no model to resume.*model\.zip"):
+        T.main(["--resume", str(run), "--no-progress"])
+    with pytest.raises(T.ConfigError, match="config.yaml.*does not exist"):
+        T.main(["--resume", str(tmp_path / "nowhere"), "--no-progress"])
+
+
+def test_algo_load_errors_are_reraised_with_the_path(base_run, tmp_path):
+    # a zip that looks like a model (readable "data") but has no weights: ALGO.load itself fails
+    bad = tmp_path / "model.zip"
+    with zipfile.ZipFile(base_run / "model.zip") as src, zipfile.ZipFile(bad, "w") as dst:
+        dst.writestr("data", src.read("data"))
+    assert T._zip_timesteps(bad) >= 200
+    with pytest.raises(T.ModelLoadError, match=f"cannot load sac model '{bad}'"):
+        T.load_model("sac", bad)
+    with pytest.raises(T.ModelLoadError, match="does not exist"):
+        T.load_model("sac", tmp_path / "missing.zip")
+    with pytest.raises(T.ModelLoadError, match="does not exist"):
+        T.load_policy(tmp_path / "missing.zip", algo="sac")
+
+
+def test_load_policy_reads_the_algo_from_the_zip(base_run, tmp_path):
+    z = tmp_path / "m.zip"
+    shutil.copy(base_run / "model.zip", z)  # no config.yaml next to it
+    pol = T.load_policy(z)
+    assert type(pol.model).__name__ == "SAC" and pol.obs_rms is None and pol.env is None
+
+
+# ------------------------------------------------------------------------------ Ctrl-C
+def test_ctrl_c_saves_then_exits_130(tmp_path):
+    args = ["--algo", "sac", "--total-timesteps", "100000", "--run-dir", str(tmp_path), "--eval-freq", "0",
+            "--checkpoint-freq", "100", "--hyperparams", "learning_starts=50", *SMALL]
+    proc = subprocess.Popen([sys.executable, str(ROOT / "train" / "train.py"), *args], cwd=tmp_path,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.time() + 90
+        while time.time() < deadline and not list(tmp_path.glob("*/checkpoints/model_100_steps.zip")):
+            assert proc.poll() is None, proc.communicate()[1][-2000:]
+            time.sleep(0.2)
+        time.sleep(0.5)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err[-2000:]
+    run = only_run(tmp_path)
+    assert "Interrupted at" in out and str(run) in out
+    assert (run / "model.zip").is_file() and (run / "replay_buffer.pkl").is_file()
+    assert T.load_model("sac", run / "model.zip").num_timesteps >= 100
+
+
+# ------------------------------------------------------------------------------ config validation
+def write_cfg(tmp_path, entry, env_id="DualArmCarry-v0"):
+    p = tmp_path / "cfg.yaml"
+    p.write_text(yaml.safe_dump({env_id: entry}))
+    return p
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3", "ppo"])
+def test_shipped_configs_validate(algo):
+    cfg = T.load_config(ROOT / "configs" / f"{algo}.yaml", algo)
+    kw = T.build_hyperparams(algo, cfg["hyperparams"])
+    assert kw["policy_kwargs"]["activation_fn"].__module__.startswith("torch.nn")
+    assert cfg["n_timesteps"] > 0
+
+
+def test_nosmooth_config_is_sac_without_the_smoothness_terms():
+    base = T.load_config(ROOT / "configs" / "sac.yaml", "sac")
+    abl = T.load_config(ROOT / "configs" / "sac_nosmooth.yaml", "sac")
+    assert abl["env_kwargs"] == {"action_rate_weight": 0.0, "joint_jerk_weight": 0.0}
+    assert base["env_kwargs"] == {}  # the env's own smoothness defaults
+    assert {k: v for k, v in abl.items() if k != "env_kwargs"} == {k: v for k, v in base.items() if k != "env_kwargs"}
+
+
+def test_yaml_exponent_floats_and_lin_schedules(tmp_path):
+    cfg = T.load_config(write_cfg(tmp_path, {}), "sac", overrides={"learning_rate": T._yaml_load("lin_1e-3", "x")})
+    kw = T.build_hyperparams("sac", cfg["hyperparams"])
+    assert kw["learning_rate"](1.0) == pytest.approx(1e-3) and kw["learning_rate"](0.5) == pytest.approx(5e-4)
+    p = tmp_path / "exp.yaml"
+    p.write_text("DualArmCarry-v0:\n  learning_rate: 3e-4\n  buffer_size: 1e5\n  train_freq: [1, episode]\n")
+    cfg = T.load_config(p, "sac")
+    assert cfg["hyperparams"]["learning_rate"] == 3e-4 and cfg["hyperparams"]["buffer_size"] == 100000
+    assert T.build_hyperparams("sac", cfg["hyperparams"])["train_freq"] == (1, "episode")
+
+
+@pytest.mark.parametrize(
+    "algo, entry, pattern",
+    [
+        ("sac", {"learning_rat": 1e-3}, r"unknown key\(s\) \['learning_rat'\].*allowed keys.*learning_rate"),
+        ("ppo", {"buffer_size": 10}, r"unknown key\(s\) \['buffer_size'\] for ppo"),
+        ("sac", {"learning_rate": -1e-3}, r"learning_rate=-0\.001 is invalid: expected a finite number > 0"),
+        ("sac", {"gamma": 1.5}, r"gamma=1\.5 is invalid"),
+        ("sac", {"batch_size": "big"}, r"batch_size='big' is invalid: expected an int >= 1"),
+        ("sac", {"n_envs": 0}, r"n_envs=0 is invalid: expected an int >= 1"),
+        ("sac", {"train_freq": [4, "minute"]}, r"train_freq\[1\]='minute'"),
+        ("sac", {"ent_coef": "sometimes"}, r"ent_coef='sometimes' is invalid"),
+        ("sac", {"policy_kwargs": {"activation_fn": "swish"}}, r"activation_fn='swish' is unknown: expected one of \[.*'relu'"),
+        ("sac", {"policy_kwargs": {"net_arch": [256, -1]}}, r"net_arch=\[256, -1\] is invalid"),
+        ("sac", {"policy_kwargs": "big"}, r"policy_kwargs='big' is invalid: expected a mapping"),
+        ("ppo", {"normalize": {"norm_everything": True}}, r"normalize has unknown key\(s\) \['norm_everything'\]"),
+        ("ppo", {"policy": "TransformerPolicy"}, r"policy='TransformerPolicy' is invalid: expected one of"),
+        ("ppo", {"noise_type": "normal"}, r"noise_type is for SAC/TD3 only"),
+        ("td3", {"noise_type": "pink"}, r"noise_type='pink' is invalid"),
+        ("sac", {"seed": 3}, r"\['seed'\] cannot be set in a config.*--seed"),
+        ("sac", {"vec_env": "ray"}, r"vec_env='ray' is invalid"),
+        ("sac", {"optimize_memory_usage": "yes"}, r"optimize_memory_usage='yes' is invalid: expected true or false"),
+        ("dqn", {}, r"unknown algo 'dqn': expected one of \['ppo', 'sac', 'td3'\]"),
+    ],
+)
+def test_config_errors_name_the_problem(tmp_path, algo, entry, pattern):
+    with pytest.raises(T.ConfigError, match=pattern):
+        T.load_config(write_cfg(tmp_path, entry), algo)
+
+
+def test_unknown_env_id_lists_the_ids_present(tmp_path):
+    with pytest.raises(T.ConfigError, match=r"env id 'Other-v1' is not in config file .*env ids present: \['DualArmCarry-v0'\]"):
+        T.load_config(ROOT / "configs" / "sac.yaml", "sac", env_id="Other-v1")
+    with pytest.raises(T.ConfigError, match="does not exist"):
+        T.load_config(tmp_path / "none.yaml", "sac")
+
+
+def test_bad_input_fails_before_any_env_is_built(tmp_path, monkeypatch):
+    def no_envs(*a, **k):
+        raise AssertionError("an env was built")
+
+    monkeypatch.setattr(T, "build_envs", no_envs)
+    base = ["--run-dir", str(tmp_path), "--no-progress", "--total-timesteps", "10"]
+    cases = [
+        (["--algo", "sac", "--hyperparams", "learning_rate=-1"], "learning_rate=-1"),
+        (["--algo", "sac", "--hyperparams", "policy_kwargs.activation_fn=swish"], "activation_fn='swish'"),
+        (["--algo", "sac", "--env-arg", "bogus=1"], r"unknown env argument\(s\) \['bogus'\]"),
+        (["--algo", "sac", "--env-arg", "novalue"], "expected KEY=VALUE"),
+        (["--algo", "sac", "--env-kwargs", "[1, 2]"], "expected a mapping"),
+        (["--algo", "sac", "--env-config", str(tmp_path / "x.yaml")], "--env-config .* does not exist"),
+        (["--algo", "td3", "--config", str(ROOT / "configs" / "sac.yaml")], r"unknown key\(s\) \[.*'ent_coef'.*\] for td3"),
+    ]
+    for argv, pattern in cases:
+        with pytest.raises(T.ConfigError, match=pattern):
+            T.main(base + argv)
+    assert list(tmp_path.iterdir()) == []  # no run folder left behind
+
+
+def test_bad_env_value_is_reported_and_leaves_no_run_folder(tmp_path):
+    with pytest.raises(T.ConfigError, match="action_mode='sideways' is invalid"):
+        T.main(["--algo", "sac", "--run-dir", str(tmp_path), "--env-arg", "action_mode=sideways", "--no-progress"])
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_cli_usage_errors_exit_2():
+    with pytest.raises(SystemExit) as e:
+        T.parse_args(["--config", "x.yaml"])
+    assert e.value.code == 2
+    with pytest.raises(SystemExit):
+        T.parse_args(["--algo", "sac", "--n-envs", "0"])
+
+
+def test_env_config_preset_and_cli_precedence(tmp_path):
+    # later wins: config file env_kwargs < --env-config < --env-kwargs < --env-arg
+    preset = tmp_path / "preset.yaml"
+    preset.write_text("task: hard\naction_mode: object\n")
+    args = T.parse_args(["--algo", "sac", "--env-config", str(preset), "--env-kwargs", '{"action_mode": "projected"}',
+                         "--env-arg", "pos_weight=2", "--total-timesteps", "77"])
+    cfg = T.resolve_config(args, "cmd")
+    assert cfg["env_kwargs"] == {"task": "hard", "action_mode": "projected", "pos_weight": 2}
+    assert cfg["n_timesteps"] == 77 and cfg["env_config"] == str(preset)
+    assert cfg["env_kwargs_effective"]["task"] == "hard" and "rot_weight" in cfg["env_kwargs_effective"]
+
+
+def test_resume_keeps_stored_settings_and_rejects_fixed_flags(base_run, tmp_path):
+    run = copy_run(base_run, tmp_path)
+    with pytest.raises(SystemExit) as e:
+        T.main(["--resume", str(run), "--seed", "5", "--hyperparams", "gamma=0.9"])
+    assert e.value.code == 2
+    # already at the total: nothing to train, the stored eval/checkpoint settings stay
+    T.main(["--resume", str(run), "--no-progress"])
+    cfg = yaml.safe_load((run / "config.yaml").read_text())
+    assert cfg["eval"]["freq"] == 100 and cfg["checkpoint_freq"] == 100 and len(cfg["resumes"]) == 1
