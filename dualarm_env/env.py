@@ -43,7 +43,7 @@ class DualArmCarryEnv(MujocoEnv):
 
     ## Description
     The dual-arm robot of "Structure Design and Kinematic Analysis of Dual-arm Robot" holds a
-    0.24 m bar between its two tool tips, each hand welded to one end of the bar (MuJoCo weld
+    0.16 m bar (0.06 m square section, 0.3-0.5 kg) between its two tool tips, each hand welded to one end of the bar (MuJoCo weld
     equality constraints: the grasp). The left arm is the master; the right arm, the slave,
     follows through the paper's closed-chain velocity constraint, enforced as a projection of the
     agent's action. The task: bring the bar from a random start pose to a random goal pose
@@ -70,8 +70,10 @@ class DualArmCarryEnv(MujocoEnv):
     vector from the left to the right tool point, ``G(r)`` moves a twist's reference point by
     ``r``, ``e`` the reference's grasp error (right hand pose against where the grasp puts it)
     and ``k = closure_gain`` [1/s]. ``J^+`` is a damped pseudo-inverse (singular-value filtered
-    below 0.02). When the resulting rates exceed ``max_joint_speed`` or would cross a joint limit,
-    the whole command (both arms) is scaled down so the constraint still holds; ``info["scale"]``
+    below 0.02). When the resulting rates exceed ``max_joint_speed``, would cross a joint limit,
+    or (near a singularity, where the damped inverse cannot follow) would leave the hands a
+    relative twist above 2 mm/s or 0.02 rad/s, the whole command (both arms) is scaled down so
+    the constraint still holds; ``info["scale"]``
     is that factor and ``info["cond_left"]``/``info["cond_right"]`` the Jacobians' condition
     numbers. In ``"free"`` mode rates are clipped per joint.
 
@@ -134,6 +136,13 @@ class DualArmCarryEnv(MujocoEnv):
     [N m]; that weld is released. Truncates on a physics error (MuJoCo warning or non-finite
     state; ``info["physics_error"]`` says which) and, through ``gymnasium.make``, after
     ``max_episode_steps`` = 250.
+
+    ## Info
+    Every ``reward_<term>``; ``is_success`` (bool); ``pos_error`` [m] and ``rot_error`` [rad] to
+    the goal; ``grasp_error_pos`` [m] / ``grasp_error_rot`` [rad] (the hands' relative pose against
+    its value at reset, measured); ``internal_force`` [N]; ``grasp_force`` (left, right) [N];
+    ``grasp_broken`` (bool); ``scale`` (the command's scale factor); ``cond_left``/``cond_right``;
+    ``physics_error`` (None or the reason). ``metadata["mujoco_version"]`` is MuJoCo's version.
 
     ## Arguments
     | argument | default | meaning |
