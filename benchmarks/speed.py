@@ -20,10 +20,8 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import os
 import platform
 import resource
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -39,6 +37,8 @@ import mujoco  # noqa: E402
 import dualarm_env  # noqa: E402,F401
 from dualarm_env import kinematics as K  # noqa: E402
 from dualarm_env import model as M  # noqa: E402
+from train.benchmark import git_commit  # noqa: E402
+from train.benchmark import machine as bench_machine  # noqa: E402
 
 
 def per_call_us(fn, n: int, repeat: int = 3) -> float:
@@ -172,23 +172,7 @@ def memory_row(n_steps: int) -> tuple[str, float]:
 
 
 def machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, MuJoCo {mujoco.__version__}, Gymnasium {gym.__version__}"
-
-
-def commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip() or "unknown"
-    except OSError:
-        return "unknown"
+    return f"{bench_machine()}, Python {platform.python_version()}, MuJoCo {mujoco.__version__}, Gymnasium {gym.__version__}"
 
 
 def main(argv=None) -> str:
@@ -203,7 +187,7 @@ def main(argv=None) -> str:
     rows += vector_rows(int(4000 * scale))
     rows.append(memory_row(int(200_000 * scale)))
     lines = [
-        f"Measured {datetime.date.today().isoformat()} at commit {commit()} on {machine()}"
+        f"Measured {datetime.date.today().isoformat()} at commit {git_commit()} on {machine()}"
         + (" (--quick: short runs)" if args.quick else "") + ".",
         "",
         "| measurement | value |",
