@@ -1,8 +1,10 @@
 # SAC hyperparameters for train/train.py, keyed by env id (rl-baselines3-zoo style).
 # Keys: SAC constructor arguments + reserved keys (n_timesteps, n_envs, vec_env, env_kwargs,
 # normalize, policy, max_episode_steps, noise_type, noise_std); see train/train.py's docstring.
-# The env's reward terms keep their defaults, smoothness penalties (action_rate_weight,
-# joint_jerk_weight) included; configs/sac_nosmooth.yaml is the ablation without them.
+# The smoothness penalties are raised above the env defaults (action_rate_weight 0.05 -> 1.0,
+# joint_jerk_weight 2e-8 -> 1e-6): at the defaults a SAC policy trained for 150k steps had the
+# same RMS joint jerk as one trained without them (232 vs 224 rad/s^3 on the benchmark).
+# configs/sac_nosmooth.yaml is the ablation with both set to 0.
 _defaults: &defaults
   policy: MlpPolicy
   n_timesteps: 150000        # fits the 60-minute budget on one core of this 2-core machine
@@ -21,3 +23,6 @@ _defaults: &defaults
 
 DualArmCarry-v0:
   <<: *defaults
+  env_kwargs:
+    action_rate_weight: 1.0
+    joint_jerk_weight: 1.0e-6
