@@ -10,7 +10,8 @@ Measured, all in one run on one machine:
   env's projection uses) on the same model;
 * ``DualArmCarry-v0`` steps per second in ``master`` mode, no rendering, random actions; the
   raw physics throughput of the same model at the same frame skip (``mj_step`` with
-  ``nstep=20`` alone) and the ratio; the projection's cost per step; reset time;
+  ``nstep=20`` alone, replaying the controls the env produced, so both integrate the same
+  motion) and the ratio; the projection's cost per step; reset time;
 * Gymnasium's ``Pusher-v5`` steps per second, for reference;
 * ``gymnasium.make_vec`` sync/async throughput for 1, 2 and 4 envs (total steps per second);
 * resident memory growth over 200k env steps (``--quick``: 20k).
@@ -91,27 +92,34 @@ def kinematics_rows(n: int) -> list[tuple[str, float]]:
 
 
 def env_rows(n_steps: int) -> list[tuple[str, float]]:
+    """Env throughput, and raw physics replaying the very controls the env produced.
+
+    The raw loop starts from the same reset state and applies, step by step, the ``ctrl`` the env
+    computed, so both integrate the same motion (a resting model would solve faster).
+    """
     env = gym.make("DualArmCarry-v0").unwrapped
-    env.reset(seed=0)
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1, 1, (n_steps, 6))
+    ctrls = np.empty((n_steps, env.model.nu))
 
     def run_env():
         env.reset(seed=1)
         t = time.perf_counter()
-        for a in actions:
+        for k, a in enumerate(actions):
             _, _, term, trunc, _ = env.step(a)
+            ctrls[k] = env.data.ctrl
             if term or trunc:
                 env.reset()
         return n_steps / (time.perf_counter() - t)
 
     sps = max(run_env() for _ in range(3))
     m, d = env.model, env.data
-    env.reset(seed=1)
 
     def run_physics():
+        env.reset(seed=1)
         t = time.perf_counter()
-        for _ in range(n_steps):
+        for c in ctrls:
+            d.ctrl[:] = c
             mujoco.mj_step(m, d, nstep=env.frame_skip)
         return n_steps / (time.perf_counter() - t)
 
@@ -120,11 +128,11 @@ def env_rows(n_steps: int) -> list[tuple[str, float]]:
     proj = per_call_us(lambda: env._joint_rates(actions[0]), 2000)
     reset_ms = per_call_us(lambda: env.reset(), 200) / 1e3
     return [
-        ("DualArmCarry-v0 env steps/s (master mode, no rendering)", sps),
-        ("raw physics: mj_step x frame_skip=20 steps/s (same model)", raw),
+        ("DualArmCarry-v0 env steps/s (master mode, random actions, no rendering)", sps),
+        ("raw physics: mj_step x frame_skip=20 replaying the env's controls, steps/s", raw),
         ("env / raw physics ratio (target >= 0.70)", sps / raw),
         ("projection cost per step (master mode) [us]", proj),
-        ("reset time [ms]", reset_ms),
+        ("reset time, including 0.1 s of simulated settling [ms]", reset_ms),
     ]
 
 

@@ -349,7 +349,8 @@ def test_env_config_preset_and_cli_precedence(tmp_path):
     args = T.parse_args(["--algo", "sac", "--env-config", str(preset), "--env-kwargs", '{"action_mode": "projected"}',
                          "--env-arg", "pos_weight=2", "--total-timesteps", "77"])
     cfg = T.resolve_config(args, "cmd")
-    assert cfg["env_kwargs"] == {"task": "hard", "action_mode": "projected", "pos_weight": 2}
+    from_file = T.load_config(ROOT / "configs" / "sac.yaml", "sac")["env_kwargs"]  # lowest precedence
+    assert cfg["env_kwargs"] == {**from_file, "task": "hard", "action_mode": "projected", "pos_weight": 2}
     assert cfg["n_timesteps"] == 77 and cfg["env_config"] == str(preset)
     assert cfg["env_kwargs_effective"]["task"] == "hard" and "rot_weight" in cfg["env_kwargs_effective"]
 
