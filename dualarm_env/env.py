@@ -311,6 +311,9 @@ class DualArmCarryEnv(MujocoEnv):
         self._l_T_obj = np.linalg.inv(self._obj_T_l)
         # Relative pose of the two grasp frames: right hand in the left hand's frame.
         self._l_T_r = self._l_T_obj @ self._obj_T_r
+        self._l_R_r = self._l_T_r[:3, :3].copy()
+        self._l_p_r = self._l_T_r[:3, 3].copy()
+        self._l_p_obj = self._l_T_obj[:3, 3].copy()
         self._dt_ctrl = self.dt
         self._inv_dt3 = 1.0 / self._dt_ctrl**3
         self._success_rot_tol = math.radians(self.success_rot_tol_deg)
@@ -341,8 +344,8 @@ class DualArmCarryEnv(MujocoEnv):
 
     def _closure_feedback(self, p_l, R_l, p_r, R_r) -> np.ndarray:
         """Feedback twist for the right hand: ``closure_gain`` times its pose error [m, rad]."""
-        R_des = R_l @ self._l_T_r[:3, :3]
-        p_des = p_l + R_l @ self._l_T_r[:3, 3]
+        R_des = R_l @ self._l_R_r
+        p_des = p_l + R_l @ self._l_p_r
         e = np.empty(6)
         e[:3] = p_des - p_r
         e[3:] = _rotvec_between(R_des, R_r)
@@ -359,25 +362,30 @@ class DualArmCarryEnv(MujocoEnv):
             cond_r = P.condition_number(self._J_r)
             return np.clip(v * action, lo, hi), 1.0, cond_l, cond_r
         fb = self._closure_feedback(p_l, R_l, p_r, R_r)
-        J_r_pinv, cond_r = P.damped_pinv(self._J_r)
+        J_r_pinv, cond_r, damped = P.damped_pinv_info(self._J_r)
         mode = self.action_mode
         if mode == "master":
             cond_l = P.condition_number(self._J_l)
             u_ff, u_fb = P.master_slave(v * action, self._J_l, J_r_pinv, p_r - p_l, fb)
         elif mode == "object":
-            J_l_pinv, cond_l = P.damped_pinv(self._J_l)
+            J_l_pinv, cond_l, damped_l = P.damped_pinv_info(self._J_l)
+            damped = damped or damped_l
             twist = np.concatenate(
                 [self.max_object_speed * action[:3], self.max_object_angular_speed * action[3:]]
             )
-            p_o = p_l + R_l @ self._l_T_obj[:3, 3]
+            p_o = p_l + R_l @ self._l_p_obj
             u_ff, u_fb = P.object_twist(twist, J_l_pinv, J_r_pinv, p_l - p_o, p_r - p_o, fb)
-        else:  # projected
+        else:  # projected: the constraint holds exactly (up to 1e-3 damping), no residual
             cond_l = P.condition_number(self._J_l)
             u_ff, u_fb = P.project_joint_velocities(v * action, self._J_l, self._J_r, p_r - p_l, fb)
+            damped = False
         # Near a singularity the damped inverse cannot follow exactly: slow everything down so
-        # the hands' relative twist stays within the residual bounds.
-        res = P.constraint_residual(u_ff, self._J_l, self._J_r, p_r - p_l)
-        s_max = P.residual_scale(res, _RESIDUAL_LINEAR, _RESIDUAL_ANGULAR)
+        # the hands' relative twist stays within the residual bounds. (An exact inverse leaves
+        # no residual, so it is only computed when damping was applied.)
+        s_max = 1.0
+        if damped:
+            res = P.constraint_residual(u_ff, self._J_l, self._J_r, p_r - p_l)
+            s_max = P.residual_scale(res, _RESIDUAL_LINEAR, _RESIDUAL_ANGULAR)
         s, qd = P.feasible_scale(u_ff, u_fb, lo, hi, s_max)
         return qd, s, cond_l, cond_r
 
@@ -410,6 +418,9 @@ class DualArmCarryEnv(MujocoEnv):
         first in MuJoCo's constraint arrays, in equality-id order, 6 rows per active weld.
         """
         d = self.data
+        if self._grasp_ok[0] and self._grasp_ok[1]:
+            # MuJoCo reports the weld force acting on site1's body (the hand): negate.
+            return -d.efc_force[:12].reshape(2, 6)
         out = np.zeros((2, 6))
         row = 0
         for k in range(2):

@@ -27,6 +27,7 @@ __all__ = [
     "twist_transfer",
     "condition_number",
     "damped_pinv",
+    "damped_pinv_info",
     "master_slave",
     "object_twist",
     "project_joint_velocities",
@@ -54,6 +55,16 @@ def condition_number(J) -> float:
 def damped_pinv(J, eps: float = 0.02, lam_max: float = 0.05) -> tuple[np.ndarray, float]:
     """Damped pseudo-inverse of a square or wide Jacobian, and its condition number.
 
+    See :func:`damped_pinv_info`, which also says whether damping was applied.
+    """
+    J_pinv, cond, _ = damped_pinv_info(J, eps, lam_max)
+    return J_pinv, cond
+
+
+def damped_pinv_info(J, eps: float = 0.02, lam_max: float = 0.05) -> tuple[np.ndarray, float, bool]:
+    """``(J_pinv, cond, damped)``: the damped pseudo-inverse, ``sigma_max / sigma_min`` and
+    whether ``sigma_min < eps`` (else ``J_pinv`` is the exact inverse).
+
     Singular-value filtering (Maciejewski and Klein): each singular value ``sigma`` is inverted as
     ``sigma / (sigma^2 + lam^2)`` with ``lam^2 = (1 - (sigma_min / eps)^2) lam_max^2`` when
     ``sigma_min < eps`` and 0 otherwise, so far from singularities this is the exact inverse.
@@ -65,7 +76,7 @@ def damped_pinv(J, eps: float = 0.02, lam_max: float = 0.05) -> tuple[np.ndarray
     lam2 = (1.0 - (smin / eps) ** 2) * lam_max**2 if smin < eps else 0.0
     inv = S / (S * S + lam2)
     cond = S[0] / smin if smin > 0 else np.inf
-    return (Vt.T * inv) @ U.T, float(cond)
+    return (Vt.T * inv) @ U.T, float(cond), bool(lam2 > 0.0)
 
 
 def master_slave(qd_l, J_l, J_r_pinv, r, fb_twist) -> tuple[np.ndarray, np.ndarray]:
