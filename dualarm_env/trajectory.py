@@ -492,7 +492,14 @@ class AkimaJointDriver:
 
     def __init__(self, t, Q):
         self.t, self.Q = _check_knots(t, Q)
-        self._spline = Akima1DInterpolator(self.t, self.Q, axis=0)
+        if len(self.t) == 2:
+            # Akima through two knots is the straight line; scipy before 1.16 mishandles it.
+            from scipy.interpolate import PPoly
+
+            slope = (self.Q[1] - self.Q[0]) / (self.t[1] - self.t[0])
+            self._spline = PPoly(np.stack([slope, self.Q[0]])[:, None, :], self.t)
+        else:
+            self._spline = Akima1DInterpolator(self.t, self.Q, axis=0)
 
     @property
     def n_joints(self) -> int:
