@@ -2,7 +2,7 @@
 # the env's action-rate and joint-jerk penalties switched off. Everything else is the env default.
 _defaults: &defaults
   policy: MlpPolicy
-  n_timesteps: 100000
+  n_timesteps: 150000
   n_envs: 1
   learning_rate: 7.3e-4
   buffer_size: 300000

@@ -256,7 +256,7 @@ def test_nosmooth_config_is_sac_without_the_smoothness_terms():
     base = T.load_config(ROOT / "configs" / "sac.yaml", "sac")
     abl = T.load_config(ROOT / "configs" / "sac_nosmooth.yaml", "sac")
     assert abl["env_kwargs"] == {"action_rate_weight": 0.0, "joint_jerk_weight": 0.0}
-    assert base["env_kwargs"] == {"action_rate_weight": 0.25, "joint_jerk_weight": 2e-7}  # raised smoothness terms
+    assert base["env_kwargs"] == {}  # the env's own smoothness defaults
     assert {k: v for k, v in abl.items() if k != "env_kwargs"} == {k: v for k, v in base.items() if k != "env_kwargs"}
 
 

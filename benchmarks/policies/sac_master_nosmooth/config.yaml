@@ -1,4 +1,4 @@
-# Resolved by train/train.py; resume with: python train/train.py --resume runs/sac_nosmooth_s0
+# Resolved by train/train.py; resume with: python train/train.py --resume runs/sac_nosmooth2_s0
 algo: sac
 env_id: DualArmCarry-v0
 seed: 0
@@ -58,10 +58,10 @@ eval: {freq: 10000, episodes: 10, seed: 10000, deterministic: true}
 checkpoint_freq: 50000
 device: cpu
 torch_threads: 1
-command: python train/train.py --algo sac --config configs/sac_nosmooth.yaml --seed 0 --run-name sac_nosmooth_s0
+command: python train/train.py --algo sac --config configs/sac_nosmooth.yaml --seed 0 --run-name sac_nosmooth2_s0
   --no-progress
-created: '2026-12-13T01:25:11'
+created: '2026-12-13T02:18:45'
 versions: {python: 3.11.7, stable_baselines3: 2.9.2, torch: 2.13.0+cpu, gymnasium: 1.4.0, mujoco: 4.0.1,
   numpy: 2.4.6, dualarm_env: 0.1.0}
 resumes: []
-run_dir: runs/sac_nosmooth_s0
+run_dir: runs/sac_nosmooth2_s0
