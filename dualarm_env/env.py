@@ -13,7 +13,7 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
 from . import kinematics as K
 from . import model as M
-from . import projection as P
+from . import kernels
 from .config import load_env_config
 from .exceptions import InvalidInput
 from .tasks import TASK_PRESETS, hold, pose_table
@@ -27,15 +27,6 @@ _MAX_GOAL_DRAWS = 16  # redraws of a goal closer than min_goal_distance to the s
 # Largest relative twist of the hands the feed-forward command may leave [m/s], [rad/s].
 _RESIDUAL_LINEAR = 0.002
 _RESIDUAL_ANGULAR = 0.02
-
-
-def _rotvec_between(R_target, R) -> np.ndarray:
-    """World-frame rotation vector [rad] taking R to R_target."""
-    q = np.empty(4)
-    mujoco.mju_mat2Quat(q, (R_target @ R.T).ravel())
-    v = np.empty(3)
-    mujoco.mju_quat2Vel(v, q, 1.0)
-    return v
 
 
 class DualArmCarryEnv(MujocoEnv):
@@ -302,10 +293,19 @@ class DualArmCarryEnv(MujocoEnv):
         kv = -m.actuator_biasprm[:12, 2]
         self._ff = kv / kp  # velocity feed-forward shift [s]
         self._ref = mujoco.MjData(m)  # scratch data: kinematics of the joint reference q_ref
-        self._jacp = np.zeros((3, m.nv))
-        self._jacr = np.zeros((3, m.nv))
-        self._J_l = np.zeros((6, 6))
-        self._J_r = np.zeros((6, 6))
+        # Jacobians at q_ref (world, rows (v, w)): [0] left tool, [1] right tool, [2] the left
+        # chain at the right tool point (G(r) J_l); see _ref_kinematics.
+        self._jac = np.zeros((3, 6, m.nv))
+        self._need_gj = self.action_mode != "free"
+        self._mode_id = kernels.MODE_IDS[self.action_mode]
+        # kernels.joint_rates' parameters; entries 0-3 are refreshed from the attributes each step
+        self._prm = np.array([
+            self.max_joint_speed, self.max_object_speed, self.max_object_angular_speed,
+            self.closure_gain, 1.0 / self.dt, 0.02, 0.05, _RESIDUAL_LINEAR, _RESIDUAL_ANGULAR, 1e-3,
+        ])
+        self._meas = np.zeros(kernels.MEAS_SIZE)
+        self._m = self._meas.tolist()
+        self._body_l = int(m.site_bodyid[self._site_l])
         self._obj_T_l = M.object_T_hand("left")
         self._obj_T_r = M.object_T_hand("right")
         self._l_T_obj = np.linalg.inv(self._obj_T_l)
@@ -315,79 +315,95 @@ class DualArmCarryEnv(MujocoEnv):
         self._l_p_r = self._l_T_r[:3, 3].copy()
         self._l_p_obj = self._l_T_obj[:3, 3].copy()
         self._dt_ctrl = self.dt
-        self._inv_dt3 = 1.0 / self._dt_ctrl**3
+        # Third difference of the joint history at the control rate, per newest ring slot i.
+        coef = np.array([1.0, -3.0, 3.0, -1.0]) / self._dt_ctrl**3
+        self._jerk_coef = np.array([[coef[(i - j) % 4] for j in range(4)] for i in range(4)])
         self._success_rot_tol = math.radians(self.success_rot_tol_deg)
+        self._obs_low64 = self._obs_low.astype(np.float64)
+        self._obs_high64 = self._obs_high.astype(np.float64)
+        self._obs_buf = np.zeros(self._obs_low.shape)
         self._q_ref = np.zeros(12)
         self._prev_action = np.zeros(self._n_act)
         self._q_hist = np.zeros((4, 12))
+        self._hist_i = 0
         self._elapsed = 0
-        self._grasp_ok = np.ones(2, bool)
+        self._grasp_ok = [True, True]
+        self._both_ok = True
         self._rel0 = np.eye(4)
+        self._rel0_R = np.eye(3)
+        self._rel0_p = np.zeros(3)
         self._warn0 = 0
+        self._bind_views()
+
+    # Attributes that are views into MuJoCo's buffers (or into self._jac): pickling would turn
+    # them into copies, so they are dropped from the state and bound again on unpickling.
+    _VIEWS = (
+        "_qpos", "_qvel", "_ctrl", "_warn_n", "_ref_qpos", "_ref_poses", "_poses",
+        "_J_l", "_J_r", "_GJ_l", "_jac_rows",
+    )
+
+    def _bind_views(self) -> None:
+        d, ref, jac = self.data, self._ref, self._jac
+        self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl
+        self._warn_n = d.warning.number
+        self._ref_qpos = ref.qpos[:12]
+        sl, sr = self._site_l, self._site_r
+        # (p_l, R_l, p_r, R_r) of the tool sites, views: at q_ref (scratch data) and measured
+        self._ref_poses = (ref.site_xpos[sl], ref.site_xmat[sl].reshape(3, 3),
+                           ref.site_xpos[sr], ref.site_xmat[sr].reshape(3, 3))
+        self._poses = (d.site_xpos[sl], d.site_xmat[sl].reshape(3, 3),
+                       d.site_xpos[sr], d.site_xmat[sr].reshape(3, 3))
+        self._J_l, self._J_r, self._GJ_l = jac[0, :, :6], jac[1, :, 6:12], jac[2, :, :6]
+        self._jac_rows = tuple((jac[k, :3], jac[k, 3:]) for k in range(3))
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        for key in self._VIEWS:
+            state.pop(key, None)
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._bind_views()
 
     # ------------------------------------------------------------------ kinematics of q_ref
-    def _ref_kinematics(self):
-        """Tool poses (world) and Jacobians (world, rows (v, w)) of both arms at q_ref."""
-        ref = self._ref
-        ref.qpos[:12] = self._q_ref
-        mujoco.mj_kinematics(self.model, ref)
-        mujoco.mj_comPos(self.model, ref)
-        for site, J in ((self._site_l, self._J_l), (self._site_r, self._J_r)):
-            mujoco.mj_jacSite(self.model, ref, self._jacp, self._jacr, site)
-            off = 0 if J is self._J_l else 6
-            J[:3] = self._jacp[:, off : off + 6]
-            J[3:] = self._jacr[:, off : off + 6]
-        return (
-            ref.site_xpos[self._site_l], ref.site_xmat[self._site_l].reshape(3, 3),
-            ref.site_xpos[self._site_r], ref.site_xmat[self._site_r].reshape(3, 3),
-        )
+    def _ref_kinematics(self) -> None:
+        """Kinematics of the joint reference ``q_ref`` in the scratch data.
 
-    def _closure_feedback(self, p_l, R_l, p_r, R_r) -> np.ndarray:
-        """Feedback twist for the right hand: ``closure_gain`` times its pose error [m, rad]."""
-        R_des = R_l @ self._l_R_r
-        p_des = p_l + R_l @ self._l_p_r
-        e = np.empty(6)
-        e[:3] = p_des - p_r
-        e[3:] = _rotvec_between(R_des, R_r)
-        return self.closure_gain * e
+        Fills the tool poses ``_ref_poses``, the tool Jacobians ``_J_l``, ``_J_r`` (world frame,
+        rows (v, w)) and, except in "free" mode, ``_GJ_l = G(r) J_l``: the left chain's Jacobian
+        at the right tool point (``v_r = v_l + w_l x r``), which MuJoCo computes directly.
+        """
+        m, ref = self.model, self._ref
+        self._ref_qpos[:] = self._q_ref
+        mujoco.mj_kinematics(m, ref)
+        mujoco.mj_comPos(m, ref)
+        (pl, rl), (pr, rr), (pg, rg) = self._jac_rows
+        mujoco.mj_jacSite(m, ref, pl, rl, self._site_l)
+        mujoco.mj_jacSite(m, ref, pr, rr, self._site_r)
+        if self._need_gj:
+            mujoco.mj_jac(m, ref, pg, rg, self._ref_poses[2], self._body_l)
 
     def _joint_rates(self, action: np.ndarray):
-        """Project the action into both arms' joint rates [rad/s] (the master-slave constraint)."""
-        v = self.max_joint_speed
-        lo = np.maximum(-v, (self._q_lo - self._q_ref) / self._dt_ctrl)
-        hi = np.minimum(v, (self._q_hi - self._q_ref) / self._dt_ctrl)
-        p_l, R_l, p_r, R_r = self._ref_kinematics()
-        if self.action_mode == "free":  # no projection; conditioning reported all the same
-            cond_l = P.condition_number(self._J_l)
-            cond_r = P.condition_number(self._J_r)
-            return np.clip(v * action, lo, hi), 1.0, cond_l, cond_r
-        fb = self._closure_feedback(p_l, R_l, p_r, R_r)
-        J_r_pinv, cond_r, damped = P.damped_pinv_info(self._J_r)
-        mode = self.action_mode
-        if mode == "master":
-            cond_l = P.condition_number(self._J_l)
-            u_ff, u_fb = P.master_slave(v * action, self._J_l, J_r_pinv, p_r - p_l, fb)
-        elif mode == "object":
-            J_l_pinv, cond_l, damped_l = P.damped_pinv_info(self._J_l)
-            damped = damped or damped_l
-            twist = np.concatenate(
-                [self.max_object_speed * action[:3], self.max_object_angular_speed * action[3:]]
-            )
-            p_o = p_l + R_l @ self._l_p_obj
-            u_ff, u_fb = P.object_twist(twist, J_l_pinv, J_r_pinv, p_l - p_o, p_r - p_o, fb)
-        else:  # projected: the constraint holds exactly (up to 1e-3 damping), no residual
-            cond_l = P.condition_number(self._J_l)
-            u_ff, u_fb = P.project_joint_velocities(v * action, self._J_l, self._J_r, p_r - p_l, fb)
-            damped = False
-        # Near a singularity the damped inverse cannot follow exactly: slow everything down so
-        # the hands' relative twist stays within the residual bounds. (An exact inverse leaves
-        # no residual, so it is only computed when damping was applied.)
-        s_max = 1.0
-        if damped:
-            res = P.constraint_residual(u_ff, self._J_l, self._J_r, p_r - p_l)
-            s_max = P.residual_scale(res, _RESIDUAL_LINEAR, _RESIDUAL_ANGULAR)
-        s, qd = P.feasible_scale(u_ff, u_fb, lo, hi, s_max)
-        return qd, s, cond_l, cond_r
+        """Project the action into both arms' joint rates [rad/s] (the master-slave constraint).
+
+        Returns ``(qd, scale, cond_left, cond_right)``. The arithmetic is
+        :func:`dualarm_env.kernels.joint_rates` (compiled); :mod:`dualarm_env.projection` holds
+        the numpy reference of each mode, and the tests check the two against each other.
+        """
+        self._ref_kinematics()
+        p_l, R_l, p_r, R_r = self._ref_poses
+        prm = self._prm
+        prm[0], prm[1], prm[2], prm[3] = (
+            self.max_joint_speed, self.max_object_speed, self.max_object_angular_speed,
+            self.closure_gain,
+        )
+        qd = np.empty(12)
+        scale, cond_l, cond_r = kernels.joint_rates(
+            self._mode_id, action, self._J_l, self._J_r, self._GJ_l, p_l, R_l, p_r, R_r,
+            self._l_R_r, self._l_p_r, self._l_p_obj, self._q_ref, self._q_lo, self._q_hi, prm, qd,
+        )
+        return qd, scale, cond_l, cond_r
 
     # ------------------------------------------------------------------ measurements
     def _hand_poses(self):
@@ -418,9 +434,6 @@ class DualArmCarryEnv(MujocoEnv):
         first in MuJoCo's constraint arrays, in equality-id order, 6 rows per active weld.
         """
         d = self.data
-        if self._grasp_ok[0] and self._grasp_ok[1]:
-            # MuJoCo reports the weld force acting on site1's body (the hand): negate.
-            return -d.efc_force[:12].reshape(2, 6)
         out = np.zeros((2, 6))
         row = 0
         for k in range(2):
@@ -450,13 +463,6 @@ class DualArmCarryEnv(MujocoEnv):
     def goal_pose(self) -> tuple[np.ndarray, np.ndarray]:
         return self._goal_pos.copy(), self._goal_quat.copy()
 
-    def _goal_error(self):
-        p = self.data.qpos[self._obj_qpos : self._obj_qpos + 3]
-        R = self.data.xmat[self._obj_body].reshape(3, 3)
-        dp = self._goal_pos - p
-        dr = _rotvec_between(self._goal_R, R)
-        return dp, dr
-
     # ------------------------------------------------------------------ the step pipeline
     def _check_action(self, action) -> np.ndarray:
         try:
@@ -468,125 +474,107 @@ class DualArmCarryEnv(MujocoEnv):
                 f"action must have shape ({self._n_act},) for action_mode={self.action_mode!r}, "
                 f"got shape {a.shape}"
             )
-        if not np.isfinite(a).all():
+        # One dot product tells a finite action (the usual case) apart; only then look closer.
+        if not math.isfinite(a @ a) and not np.isfinite(a).all():
             bad = np.flatnonzero(~np.isfinite(a)).tolist()
             raise InvalidInput(f"action has non-finite entries at indices {bad}: {a}")
-        return np.clip(a, -1.0, 1.0)
+        return np.minimum(np.maximum(a, -1.0), 1.0)  # a new array: never the caller's
 
     def step(self, action):
         a = self._check_action(action)
         qd, scale, cond_l, cond_r = self._joint_rates(a)
-        self._q_ref += qd * self._dt_ctrl
-        ctrl = np.clip(self._q_ref + self._ff * qd, self._ctrl_lo, self._ctrl_hi)
-        self.do_simulation(ctrl, self.frame_skip)
+        kernels.advance_reference(
+            self._q_ref, qd, self._dt_ctrl, self._ff, self._ctrl_lo, self._ctrl_hi, self._ctrl
+        )
+        mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
         self._elapsed += 1
-        physics_error = self._physics_error()
-        meas = self._measure()
-        broke = self._check_grip(meas)  # on a break, obs and info keep the wrench that broke it
-        obs = self._get_obs(a, meas)
-        reward, info = self._get_rew(a, meas, broke)
-        terminated = bool(broke or (info["is_success"] and self.terminate_on_success))
+        obs, finite = self._observe(a)
+        physics_error = self._physics_error(finite)
+        broke = self._check_grip()  # on a break, obs and info keep the wrench that broke it
+        reward, info = self._get_rew(a, broke)
         info.update(
             scale=scale, cond_left=cond_l, cond_right=cond_r,
-            grasp_broken=bool(not self._grasp_ok.all()), physics_error=physics_error,
+            grasp_broken=not self._both_ok, physics_error=physics_error,
         )
         self._prev_action = a
         if self.render_mode == "human":
             self.render()
+        terminated = broke or (info["is_success"] and self.terminate_on_success)
         return obs, reward, terminated, physics_error is not None, info
 
     def _step_mujoco_simulation(self, ctrl, n_frames):
         # Gymnasium's version also runs mj_rnePostConstraint; nothing here needs cfrc_ext.
+        # (step() inlines this; do_simulation() stays usable.)
         self.data.ctrl[:] = ctrl
         mujoco.mj_step(self.model, self.data, nstep=n_frames)
 
-    def _physics_error(self) -> str | None:
-        d = self.data
-        n_warn = int(d.warning.number.sum())
+    def _physics_error(self, finite: bool = True) -> str | None:
+        n_warn = int(self._warn_n.sum())
         if n_warn > self._warn0:
-            counts = d.warning.number
+            counts = self._warn_n
             names = [mujoco.mjtWarning(i).name for i in range(len(counts)) if counts[i] > 0]
             self._warn0 = n_warn
             return "MuJoCo warning: " + ", ".join(names)
-        if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
-            return "non-finite state"
-        return None
+        return None if finite else "non-finite state"
 
-    def _measure(self) -> dict:
-        """Everything the observation and the reward need from the simulator, computed once."""
-        d = self.data
-        w = self.grasp_wrenches()
-        norms = np.sqrt(np.sum(w.reshape(2, 2, 3) ** 2, axis=2))  # rows: hands; cols: force, torque
-        p_l, p_r = d.site_xpos[self._site_l], d.site_xpos[self._site_r]
-        u = p_r - p_l
-        dist = math.sqrt(u @ u)
-        f_int = float(0.5 * ((w[1, :3] - w[0, :3]) @ u) / dist) if dist > 0 else 0.0
-        if self._grasp_ok.all():
-            R_l = d.site_xmat[self._site_l].reshape(3, 3)
-            R_r = d.site_xmat[self._site_r].reshape(3, 3)
-            e = u @ R_l - self._rel0[:3, 3]  # R_l^T (p_r - p_l) - its value at reset
-            gp = math.sqrt(e @ e)
-            c = 0.5 * (float(np.sum(self._rel0[:3, :3] * (R_l.T @ R_r))) - 1.0)  # cos of the angle
-            gr = math.acos(min(1.0, max(-1.0, c)))
+    def _observe(self, action: np.ndarray) -> tuple[np.ndarray, bool]:
+        """Measure once (``self._meas``, see :data:`dualarm_env.kernels.MEAS_SIZE`) and build the
+        observation; also pushes the joint angles into the jerk history. Returns
+        ``(obs, state is finite)``."""
+        if self._both_ok:
+            f = self.data.efc_force[:12]  # weld forces on the hands, left then right
         else:
-            gp = gr = 0.0
-        dp, dr = self._goal_error()
-        return dict(wrench=w, norms=norms, f_int=f_int, gp=gp, gr=gr, dp=dp, dr=dr)
+            f = -self.grasp_wrenches().ravel()
+        p_l, R_l, p_r, R_r = self._poses
+        obs = np.empty(self._obs_buf.shape, np.float32)
+        finite = kernels.observe(
+            f, p_l, R_l, p_r, R_r, self._rel0_R, self._rel0_p, self._both_ok, self._qpos,
+            self._qvel, self._obj_qpos, self._goal_pos, self._goal_quat,
+            min(self._elapsed / self.max_episode_steps, 1.0), action,
+            self._obs_low64, self._obs_high64, self._obs_buf, obs, self._meas,
+        )
+        self._m = self._meas.tolist()
+        # joint history for the jerk term (a ring buffer; row self._hist_i is the newest)
+        self._hist_i = i = (self._hist_i + 1) & 3
+        self._q_hist[i] = self._qpos[:12]
+        return obs, finite
 
-    def _check_grip(self, meas: dict) -> bool:
+    def _check_grip(self) -> bool:
         broke = False
-        norms = meas["norms"]
+        m = self._m
         for k, eq in enumerate((self._eq_l, self._eq_r)):
-            if self._grasp_ok[k] and (norms[k, 0] > self.grip_force_limit or norms[k, 1] > self.grip_torque_limit):
+            if self._grasp_ok[k] and (m[6 + k] > self.grip_force_limit or m[8 + k] > self.grip_torque_limit):
                 self._grasp_ok[k] = False
                 self.data.eq_active[eq] = 0
                 broke = True
+        self._both_ok = self._grasp_ok[0] and self._grasp_ok[1]
         return broke
 
-    def _get_obs(self, action: np.ndarray, meas: dict) -> np.ndarray:
-        d = self.data
-        self._q_hist[1:] = self._q_hist[:-1]  # newest first
-        self._q_hist[0] = d.qpos[:12]
-        n = meas["norms"]
-        extra = (n[0, 0], n[1, 0], n[0, 1], n[1, 1], meas["f_int"], meas["gp"], meas["gr"],
-                 min(self._elapsed / self.max_episode_steps, 1.0))
-        obs = np.concatenate([
-            d.qpos[:12], d.qvel[:12], d.qpos[self._obj_qpos : self._obj_qpos + 7],
-            self._goal_pos, self._goal_quat, meas["dp"], meas["dr"], extra, action,
-        ])
-        return np.clip(obs, self._obs_low, self._obs_high).astype(np.float32)
-
-    def _get_rew(self, action: np.ndarray, meas: dict, broke: bool):
-        dp, dr = meas["dp"], meas["dr"]
-        pos_err = math.sqrt(dp @ dp)
-        rot_err = math.sqrt(dr @ dr)
-        success = bool(
-            pos_err < self.success_pos_tol and rot_err < self._success_rot_tol and self._grasp_ok.all()
-        )
-        h = self._q_hist
+    def _get_rew(self, action: np.ndarray, broke: bool):
+        m = self._m
+        pos_err, rot_err, f_int = m[13], m[14], m[10]
+        success = pos_err < self.success_pos_tol and rot_err < self._success_rot_tol and self._both_ok
         da = action - self._prev_action
         if self._elapsed >= 3:
-            jerk = (h[0] - 3 * h[1] + 3 * h[2] - h[3]) * self._inv_dt3
+            jerk = self._jerk_coef[self._hist_i] @ self._q_hist  # third difference / dt^3
             jerk_term = -self.joint_jerk_weight * float(jerk @ jerk) / 12.0
         else:
             jerk_term = 0.0
-        f_int = meas["f_int"]
-        terms = {
-            "reward_pos": -self.pos_weight * pos_err,
-            "reward_rot": -self.rot_weight * rot_err,
-            "reward_success": self.success_weight * success,
-            "reward_action_rate": -self.action_rate_weight * float(da @ da),
-            "reward_joint_jerk": jerk_term,
-            "reward_internal_force": -self.internal_force_weight * abs(f_int),
-            "reward_drop": -self.drop_weight * broke,
+        r_pos = -self.pos_weight * pos_err
+        r_rot = -self.rot_weight * rot_err
+        r_success = self.success_weight if success else 0.0
+        r_rate = -self.action_rate_weight * float(da @ da)
+        r_force = -self.internal_force_weight * abs(f_int)
+        r_drop = -self.drop_weight if broke else 0.0
+        reward = r_pos + r_rot + r_success + r_rate + jerk_term + r_force + r_drop
+        info = {
+            "reward_pos": r_pos, "reward_rot": r_rot, "reward_success": r_success,
+            "reward_action_rate": r_rate, "reward_joint_jerk": jerk_term,
+            "reward_internal_force": r_force, "reward_drop": r_drop,
+            "is_success": success, "pos_error": pos_err, "rot_error": rot_err,
+            "grasp_error_pos": m[11], "grasp_error_rot": m[12], "internal_force": f_int,
+            "grasp_force": (m[6], m[7]),
         }
-        reward = float(sum(terms.values()))
-        n = meas["norms"]
-        info = dict(
-            terms, is_success=success, pos_error=pos_err, rot_error=rot_err,
-            grasp_error_pos=meas["gp"], grasp_error_rot=meas["gr"], internal_force=f_int,
-            grasp_force=(float(n[0, 0]), float(n[1, 0])),
-        )
         return reward, info
 
     # ------------------------------------------------------------------ reset
@@ -596,7 +584,8 @@ class DualArmCarryEnv(MujocoEnv):
         m, d = self.model, self.data
         mujoco.mj_resetDataKeyframe(m, d, self._home_key)
         d.eq_active[self._eq_l] = d.eq_active[self._eq_r] = 1
-        self._grasp_ok[:] = True
+        self._grasp_ok = [True, True]
+        self._both_ok = True
         # payload
         mass = opts.get("object_mass")
         if mass is None:
@@ -632,6 +621,8 @@ class DualArmCarryEnv(MujocoEnv):
         self._goal_pos = T_goal[:3, 3].copy()
         self._goal_R = T_goal[:3, :3].copy()
         self._goal_quat = _mat2quat(self._goal_R)
+        self._obs_buf[31:34] = self._goal_pos
+        self._obs_buf[34:38] = self._goal_quat
         d.mocap_pos[self._goal_mocap] = self._goal_pos
         d.mocap_quat[self._goal_mocap] = self._goal_quat
         # Let the arms settle under the payload (0.1 s, servos holding q_start) so an episode
@@ -640,12 +631,15 @@ class DualArmCarryEnv(MujocoEnv):
         mujoco.mj_forward(m, d)
         self._q_ref = np.array(q_start, dtype=float)
         self._rel0 = self._relative_hand_pose()
+        self._rel0_R = self._rel0[:3, :3].copy()
+        self._rel0_p = self._rel0[:3, 3].copy()
         self._warn0 = int(d.warning.number.sum())
         self._prev_action = np.zeros(self._n_act)
-        self._q_hist = np.tile(d.qpos[:12], (4, 1))
+        self._q_hist[:] = d.qpos[:12]
+        self._hist_i = 0
         self._elapsed = 0
-        self._last_meas = self._measure()
-        return self._get_obs(self._prev_action, self._last_meas)
+        obs, _ = self._observe(self._prev_action)
+        return obs
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         if options is not None:
@@ -660,8 +654,7 @@ class DualArmCarryEnv(MujocoEnv):
             obs, info = super().reset(seed=seed, options=options)
         finally:
             self._reset_options = None
-        dp, dr = self._last_meas["dp"], self._last_meas["dr"]
-        info = dict(info, pos_error=float(np.linalg.norm(dp)), rot_error=float(np.linalg.norm(dr)),
+        info = dict(info, pos_error=self._m[13], rot_error=self._m[14],
                     object_mass=float(self.model.body_mass[self._obj_body]))
         return obs, info
 

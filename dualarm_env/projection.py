@@ -17,6 +17,10 @@ Every function returns the command split as ``u = s * u_ff + u_fb``: the feed-fo
 picks the largest ``s`` in [0, 1] that keeps every joint within its rate and position bounds,
 so an infeasible command is slowed down as a whole and the constraint still holds: one arm is
 never clipped alone.
+
+``DualArmCarry-v0`` runs this arithmetic compiled, in :mod:`dualarm_env.kernels` (numpy calls
+cost more than their arithmetic at 6x6 size); this module is the readable numpy reference that
+the tests hold the kernels to.
 """
 
 from __future__ import annotations

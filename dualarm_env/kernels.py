@@ -1,0 +1,480 @@
+"""Compiled per-step kernels of ``DualArmCarry-v0``: the action projection and the measurements.
+
+At 6x6 size a numpy call costs more than its arithmetic, and ``env.step`` is called millions of
+times, so the step's numerics run here as numba-compiled loops (``cache=True``: compiled once per
+machine, into ``__pycache__``). Each kernel computes exactly what the numpy reference of the same
+quantity computes (:mod:`dualarm_env.projection` for the projection; the env's public
+``grasp_wrenches``, ``internal_force``, ``grasp_error`` for the measurements); the tests hold the
+two to 1e-9. Without numba these functions run as plain Python: correct, but slow.
+
+Conventions: Jacobians are world frame, rows (v, w), linear rows at the tool point; rotation
+matrices are row-major 3x3; quaternions are (w, x, y, z), MuJoCo's order.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+try:
+    import numba
+
+    HAVE_NUMBA = True
+except ImportError:  # pragma: no cover - numba is a dependency; this keeps the package importable
+    HAVE_NUMBA = False
+
+
+def _jit(f):
+    """``numba.njit``, caching compiled code on disk where numba finds a writable cache
+    directory (next to this file, else the user's cache; ``NUMBA_CACHE_DIR`` overrides both)."""
+    if not HAVE_NUMBA:  # pragma: no cover
+        return f
+    try:
+        return numba.njit(cache=True, nogil=True)(f)
+    except RuntimeError:  # no writable cache location: compile in every process instead
+        return numba.njit(nogil=True)(f)
+
+__all__ = [
+    "MODE_IDS",
+    "HAVE_NUMBA",
+    "jacobi_svd",
+    "joint_rates",
+    "advance_reference",
+    "observe",
+    "MEAS_SIZE",
+]
+
+MODE_IDS = {"master": 0, "object": 1, "projected": 2, "free": 3}
+
+# Layout of the measurement vector written by :func:`observe`.
+MEAS_SIZE = 15
+# dp (3) goal - object [m] | dr (3) rotation vector object -> goal [rad] | force_l, force_r [N] |
+# torque_l, torque_r [N m] | f_int [N] | grasp pos err [m] | grasp rot err [rad] | |dp| | |dr|
+
+
+@_jit
+def jacobi_svd(A, W, S, V):
+    """One-sided Jacobi SVD of a square ``A`` (n, n): ``A V = W`` with orthogonal columns.
+
+    Writes ``V`` (orthogonal), ``W = A V`` (column j has norm ``S[j]``, not normalised) and the
+    singular values ``S`` (unsorted). Returns the number of sweeps. One-sided Jacobi (Hestenes)
+    orthogonalises the columns pair by pair until every pair's cosine is below 1e-15; for a 6x6
+    Jacobian that takes 5-7 sweeps, with small singular values accurate to ~1e-16 sigma_max.
+    """
+    n = A.shape[0]
+    for i in range(n):
+        for j in range(n):
+            W[i, j] = A[i, j]
+            V[i, j] = 1.0 if i == j else 0.0
+    sweeps = 0
+    for sweeps in range(1, 41):
+        worst = 0.0
+        for p in range(n - 1):
+            for q in range(p + 1, n):
+                alpha = 0.0
+                beta = 0.0
+                gamma = 0.0
+                for k in range(n):
+                    alpha += W[k, p] * W[k, p]
+                    beta += W[k, q] * W[k, q]
+                    gamma += W[k, p] * W[k, q]
+                if gamma == 0.0:
+                    continue
+                cos = abs(gamma) / math.sqrt(alpha * beta)
+                if cos <= 1e-15:
+                    continue
+                if cos > worst:
+                    worst = cos
+                zeta = (beta - alpha) / (2.0 * gamma)
+                t = math.copysign(1.0, zeta) / (abs(zeta) + math.sqrt(1.0 + zeta * zeta))
+                c = 1.0 / math.sqrt(1.0 + t * t)
+                s = c * t
+                for k in range(n):
+                    wp = W[k, p]
+                    wq = W[k, q]
+                    W[k, p] = c * wp - s * wq
+                    W[k, q] = s * wp + c * wq
+                    vp = V[k, p]
+                    vq = V[k, q]
+                    V[k, p] = c * vp - s * vq
+                    V[k, q] = s * vp + c * vq
+        if worst <= 1e-15:
+            break
+    for j in range(n):
+        acc = 0.0
+        for k in range(n):
+            acc += W[k, j] * W[k, j]
+        S[j] = math.sqrt(acc)
+    return sweeps
+
+
+@_jit
+def _damping(S, eps, lam_max):
+    """(lam^2, sigma_min, sigma_max) of the singular-value filter (projection.damped_pinv_info)."""
+    smin = S[0]
+    smax = S[0]
+    for j in range(1, S.shape[0]):
+        if S[j] < smin:
+            smin = S[j]
+        if S[j] > smax:
+            smax = S[j]
+    lam2 = (1.0 - (smin / eps) ** 2) * lam_max * lam_max if smin < eps else 0.0
+    return lam2, smin, smax
+
+
+@_jit
+def _cond(smin, smax):
+    return smax / smin if smin > 0.0 else np.inf
+
+
+@_jit
+def _pinv_apply(W, S, V, lam2, y, out, off):
+    """``out[off:off+6] = J^+ y`` with the filtered inverse ``sum_j v_j s_j/(s_j^2+lam2) u_j^T``.
+
+    With ``W = J V`` (columns ``s_j u_j``) that is ``V diag(1/(s^2 + lam2)) W^T y``: no
+    normalisation, so an exactly singular column contributes 0 when ``lam2 > 0``.
+    """
+    n = S.shape[0]
+    c = np.empty(n)
+    for j in range(n):
+        acc = 0.0
+        for k in range(n):
+            acc += W[k, j] * y[k]
+        c[j] = acc / (S[j] * S[j] + lam2)
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += V[i, j] * c[j]
+        out[off + i] = acc
+
+
+@_jit
+def _closure_twist(p_l, R_l, p_r, R_r, l_R_r, l_p_r, gain, out):
+    """``out = gain * e``: the right hand's pose error [m, rad] (world) against where the grasp
+    puts it, ``p_des = p_l + R_l l_p_r``, ``R_des = R_l l_R_r``; rotation as the rotation vector of
+    ``R_des R_r^T`` (exact below pi; the closure error is a fraction of a degree)."""
+    for i in range(3):
+        acc = p_l[i] - p_r[i]
+        for k in range(3):
+            acc += R_l[i, k] * l_p_r[k]
+        out[i] = gain * acc
+    Rd = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            acc = 0.0
+            for k in range(3):
+                acc += R_l[i, k] * l_R_r[k, j]
+            Rd[i, j] = acc
+    M = np.empty((3, 3))  # R_des R_r^T
+    for i in range(3):
+        for j in range(3):
+            acc = 0.0
+            for k in range(3):
+                acc += Rd[i, k] * R_r[j, k]
+            M[i, j] = acc
+    vx = 0.5 * (M[2, 1] - M[1, 2])
+    vy = 0.5 * (M[0, 2] - M[2, 0])
+    vz = 0.5 * (M[1, 0] - M[0, 1])
+    sin = math.sqrt(vx * vx + vy * vy + vz * vz)
+    cos = 0.5 * (M[0, 0] + M[1, 1] + M[2, 2] - 1.0)
+    k = gain * math.atan2(sin, cos) / sin if sin > 1e-300 else gain
+    out[3] = k * vx
+    out[4] = k * vy
+    out[5] = k * vz
+
+
+@_jit
+def _transfer(twist, r, out):
+    """``out = G(r) twist``: v + w x r, w (the twist's reference point moved by ``r``)."""
+    vx, vy, vz, wx, wy, wz = twist[0], twist[1], twist[2], twist[3], twist[4], twist[5]
+    out[0] = vx + wy * r[2] - wz * r[1]
+    out[1] = vy + wz * r[0] - wx * r[2]
+    out[2] = vz + wx * r[1] - wy * r[0]
+    out[3] = wx
+    out[4] = wy
+    out[5] = wz
+
+
+@_jit
+def _cholesky_solve(M, b, out):
+    """Solve ``M out = b`` for a symmetric positive-definite (n, n) ``M`` (in place on a copy)."""
+    n = M.shape[0]
+    L = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i + 1):
+            acc = M[i, j]
+            for k in range(j):
+                acc -= L[i, k] * L[j, k]
+            if i == j:
+                L[i, i] = math.sqrt(acc)
+            else:
+                L[i, j] = acc / L[j, j]
+    y = np.empty(n)
+    for i in range(n):
+        acc = b[i]
+        for k in range(i):
+            acc -= L[i, k] * y[k]
+        y[i] = acc / L[i, i]
+    for i in range(n - 1, -1, -1):
+        acc = y[i]
+        for k in range(i + 1, n):
+            acc -= L[k, i] * out[k]
+        out[i] = acc / L[i, i]
+
+
+@_jit
+def joint_rates(mode, a, J_l, J_r, GJ_l, p_l, R_l, p_r, R_r, l_R_r, l_p_r, l_p_obj,
+                q_ref, q_lo, q_hi, prm, qd):
+    """Both arms' joint rates ``qd`` (12,) [rad/s] from the action ``a``: the projection.
+
+    ``mode``: :data:`MODE_IDS`. ``J_l``, ``J_r``: (6, 6) tool Jacobians at ``q_ref``; ``GJ_l``:
+    the left chain's Jacobian at the right tool point (``G(r) J_l``); ``p``/``R``: tool poses at
+    ``q_ref``; ``l_R_r``, ``l_p_r``: the right grasp frame in the left one; ``l_p_obj``: the object
+    origin in the left grasp frame. ``prm``: (max_joint_speed, max_object_speed,
+    max_object_angular_speed, closure_gain, 1/dt, eps, lam_max, max residual linear, angular,
+    projection damping).
+
+    Returns ``(scale, cond_left, cond_right)``. Same arithmetic as
+    :func:`dualarm_env.projection.master_slave` / ``object_twist`` /
+    ``project_joint_velocities``, then ``residual_scale`` (only when damping was applied) and
+    ``feasible_scale``.
+    """
+    v, v_obj, w_obj, gain, inv_dt = prm[0], prm[1], prm[2], prm[3], prm[4]
+    eps, lam_max, res_lin, res_ang, delta = prm[5], prm[6], prm[7], prm[8], prm[9]
+    lo = np.empty(12)
+    hi = np.empty(12)
+    for i in range(12):
+        lo[i] = min(max((q_lo[i] - q_ref[i]) * inv_dt, -v), v)
+        hi[i] = min(max((q_hi[i] - q_ref[i]) * inv_dt, -v), v)
+    Wl = np.empty((6, 6))
+    Vl = np.empty((6, 6))
+    Sl = np.empty(6)
+    Wr = np.empty((6, 6))
+    Vr = np.empty((6, 6))
+    Sr = np.empty(6)
+    jacobi_svd(J_l, Wl, Sl, Vl)
+    jacobi_svd(J_r, Wr, Sr, Vr)
+    lam2_l, smin_l, smax_l = _damping(Sl, eps, lam_max)
+    lam2_r, smin_r, smax_r = _damping(Sr, eps, lam_max)
+    cond_l = _cond(smin_l, smax_l)
+    cond_r = _cond(smin_r, smax_r)
+    if mode == 3:  # free: per-joint clip, no projection
+        for i in range(12):
+            qd[i] = min(max(v * a[i], lo[i]), hi[i])
+        return 1.0, cond_l, cond_r
+
+    fb = np.empty(6)
+    _closure_twist(p_l, R_l, p_r, R_r, l_R_r, l_p_r, gain, fb)
+    u_ff = np.zeros(12)
+    u_fb = np.zeros(12)
+    damped = False
+    y = np.empty(6)
+    if mode == 0:  # master: J_r qd_r = G(r) J_l qd_l + k e
+        for i in range(6):
+            u_ff[i] = v * a[i]
+        for i in range(6):
+            acc = 0.0
+            for j in range(6):
+                acc += GJ_l[i, j] * u_ff[j]
+            y[i] = acc
+        _pinv_apply(Wr, Sr, Vr, lam2_r, y, u_ff, 6)
+        _pinv_apply(Wr, Sr, Vr, lam2_r, fb, u_fb, 6)
+        damped = lam2_r > 0.0
+    elif mode == 1:  # object twist: each hand J qd = G(r_hand) twist, right + k e
+        twist = np.empty(6)
+        for i in range(3):
+            twist[i] = v_obj * a[i]
+            twist[3 + i] = w_obj * a[3 + i]
+        p_o = np.empty(3)
+        r = np.empty(3)
+        for i in range(3):
+            acc = p_l[i]
+            for k in range(3):
+                acc += R_l[i, k] * l_p_obj[k]
+            p_o[i] = acc
+        for i in range(3):
+            r[i] = p_l[i] - p_o[i]
+        _transfer(twist, r, y)
+        _pinv_apply(Wl, Sl, Vl, lam2_l, y, u_ff, 0)
+        for i in range(3):
+            r[i] = p_r[i] - p_o[i]
+        _transfer(twist, r, y)
+        _pinv_apply(Wr, Sr, Vr, lam2_r, y, u_ff, 6)
+        _pinv_apply(Wr, Sr, Vr, lam2_r, fb, u_fb, 6)
+        damped = lam2_l > 0.0 or lam2_r > 0.0
+    else:  # projected: u* = u - A^T (A A^T + d^2 I)^-1 (A u - b), A = [G J_l, -J_r], b = -k e
+        A = np.empty((6, 12))
+        for i in range(6):
+            for j in range(6):
+                A[i, j] = GJ_l[i, j]
+                A[i, 6 + j] = -J_r[i, j]
+        AAt = np.empty((6, 6))
+        for i in range(6):
+            for j in range(6):
+                acc = 0.0
+                for k in range(12):
+                    acc += A[i, k] * A[j, k]
+                AAt[i, j] = acc + (delta * delta if i == j else 0.0)
+        u = np.empty(12)
+        for i in range(12):
+            u[i] = v * a[i]
+        Au = np.empty(6)
+        for i in range(6):
+            acc = 0.0
+            for k in range(12):
+                acc += A[i, k] * u[k]
+            Au[i] = acc
+        z = np.empty(6)
+        _cholesky_solve(AAt, Au, z)
+        zb = np.empty(6)
+        _cholesky_solve(AAt, fb, zb)
+        for k in range(12):
+            acc = 0.0
+            acc_b = 0.0
+            for i in range(6):
+                acc += A[i, k] * z[i]
+                acc_b += A[i, k] * zb[i]
+            u_ff[k] = u[k] - acc
+            u_fb[k] = -acc_b
+
+    # Near a singularity the damped inverse cannot follow exactly: bound the relative twist of
+    # the hands the feed-forward part leaves (projection.constraint_residual / residual_scale).
+    s = 1.0
+    if damped:
+        lin = 0.0
+        ang = 0.0
+        for i in range(6):
+            acc = 0.0
+            for j in range(6):
+                acc += GJ_l[i, j] * u_ff[j] - J_r[i, j] * u_ff[6 + j]
+            if i < 3:
+                lin += acc * acc
+            else:
+                ang += acc * acc
+        lin = math.sqrt(lin)
+        ang = math.sqrt(ang)
+        if lin > res_lin:
+            s = res_lin / lin
+        if ang > res_ang:
+            s = min(s, res_ang / ang)
+
+    # feasible_scale: the largest s keeping lo <= s u_ff + clip(u_fb) <= hi
+    for i in range(12):
+        b = min(max(u_fb[i], lo[i]), hi[i])
+        u_fb[i] = b
+        f = u_ff[i]
+        if f > 1e-12:
+            ratio = (hi[i] - b) / f
+        elif f < -1e-12:
+            ratio = (lo[i] - b) / f
+        else:
+            continue
+        if ratio < s:
+            s = ratio
+    s = max(s, 0.0)
+    for i in range(12):
+        qd[i] = s * u_ff[i] + u_fb[i]
+    return s, cond_l, cond_r
+
+
+@_jit
+def advance_reference(q_ref, qd, dt, ff, ctrl_lo, ctrl_hi, ctrl):
+    """``q_ref += qd dt``; servo targets ``ctrl = clip(q_ref + ff qd)`` (velocity feed-forward)."""
+    for i in range(q_ref.shape[0]):
+        q_ref[i] += qd[i] * dt
+        ctrl[i] = min(max(q_ref[i] + ff[i] * qd[i], ctrl_lo[i]), ctrl_hi[i])
+
+
+@_jit
+def _norm3(x, i):
+    return math.sqrt(x[i] * x[i] + x[i + 1] * x[i + 1] + x[i + 2] * x[i + 2])
+
+
+@_jit
+def observe(f, p_l, R_l, p_r, R_r, rel0_R, rel0_p, both_ok, qpos, qvel, obj, goal_pos, goal_quat,
+            frac, action, lo, hi, buf, obs, meas):
+    """Measurements and the observation after a step.
+
+    ``f`` (12,): the two welds' forces on the hands (MuJoCo's ``efc_force`` rows: force, torque
+    of the left, then the right; the object gets their negatives). ``p``/``R``: measured tool
+    poses; ``rel0_R``/``rel0_p``: the hands' relative pose at reset; ``obj``: the object's qpos
+    address; ``frac``: elapsed fraction. Writes ``meas`` (:data:`MEAS_SIZE`, see the layout
+    above), the float64 observation ``buf`` (entries 31-37, the goal, are left as they are) and
+    ``obs`` = ``buf`` clipped to ``[lo, hi]`` as float32. Returns whether qpos and qvel are finite.
+    """
+    # goal error: position, and the rotation vector of goal * conj(q_obj) (mju_quat2Vel's wrap)
+    aw, ax, ay, az = goal_quat[0], goal_quat[1], goal_quat[2], goal_quat[3]
+    bw, bx, by, bz = qpos[obj + 3], qpos[obj + 4], qpos[obj + 5], qpos[obj + 6]
+    for i in range(3):
+        meas[i] = goal_pos[i] - qpos[obj + i]
+    w = aw * bw + ax * bx + ay * by + az * bz
+    x = -aw * bx + ax * bw - ay * bz + az * by
+    y = -aw * by + ax * bz + ay * bw - az * bx
+    z = -aw * bz - ax * by + ay * bx + az * bw
+    s = math.sqrt(x * x + y * y + z * z)
+    if s < 1e-15:
+        meas[3] = meas[4] = meas[5] = 0.0
+    else:
+        angle = 2.0 * math.atan2(s, w)
+        if angle > math.pi:
+            angle -= 2.0 * math.pi
+        k = angle / s
+        meas[3] = k * x
+        meas[4] = k * y
+        meas[5] = k * z
+    meas[6] = _norm3(f, 0)
+    meas[7] = _norm3(f, 6)
+    meas[8] = _norm3(f, 3)
+    meas[9] = _norm3(f, 9)
+    # internal force 0.5 (w_r - w_l) . u / |u| with w = -f on the object, u from left to right
+    u = np.empty(3)
+    for i in range(3):
+        u[i] = p_r[i] - p_l[i]
+    dist = _norm3(u, 0)
+    acc = 0.0
+    for i in range(3):
+        acc += (f[i] - f[6 + i]) * u[i]
+    meas[10] = 0.5 * acc / dist if dist > 0.0 else 0.0
+    if both_ok:  # grasp error: R_l^T (p_r - p_l) and R_l^T R_r against their values at reset
+        e = 0.0
+        for j in range(3):
+            acc = -rel0_p[j]
+            for i in range(3):
+                acc += R_l[i, j] * u[i]
+            e += acc * acc
+        meas[11] = math.sqrt(e)
+        tr = 0.0  # trace(rel0_R^T R_l^T R_r)
+        for i in range(3):
+            for j in range(3):
+                acc = 0.0
+                for k in range(3):
+                    acc += R_l[k, i] * R_r[k, j]
+                tr += rel0_R[i, j] * acc
+        meas[12] = math.acos(min(1.0, max(-1.0, 0.5 * (tr - 1.0))))
+    else:
+        meas[11] = 0.0
+        meas[12] = 0.0
+    meas[13] = _norm3(meas, 0)
+    meas[14] = _norm3(meas, 3)
+    # observation (the table in DualArmCarryEnv's docstring)
+    finite = True
+    for i in range(12):
+        buf[i] = qpos[i]
+        buf[12 + i] = qvel[i]
+    for i in range(7):
+        buf[24 + i] = qpos[obj + i]
+    for i in range(qpos.shape[0]):
+        if not math.isfinite(qpos[i]):
+            finite = False
+    for i in range(qvel.shape[0]):
+        if not math.isfinite(qvel[i]):
+            finite = False
+    for i in range(13):
+        buf[38 + i] = meas[i]
+    buf[51] = frac
+    for i in range(action.shape[0]):
+        buf[52 + i] = action[i]
+    for i in range(buf.shape[0]):
+        obs[i] = min(max(buf[i], lo[i]), hi[i])
+    return finite
