@@ -112,7 +112,6 @@ def env_rows(n_steps: int) -> list[tuple[str, float]]:
                 env.reset()
         return n_steps / (time.perf_counter() - t)
 
-    sps = max(run_env() for _ in range(3))
     m, d = env.model, env.data
 
     def run_physics():
@@ -123,7 +122,12 @@ def env_rows(n_steps: int) -> list[tuple[str, float]]:
             mujoco.mj_step(m, d, nstep=env.frame_skip)
         return n_steps / (time.perf_counter() - t)
 
-    raw = max(run_physics() for _ in range(3))
+    # Interleaved, best of 5 each: this VM's speed drifts by tens of percent over minutes, and
+    # interleaving keeps the drift out of the ratio. (Every env run records the same controls.)
+    sps = raw = 0.0
+    for _ in range(5):
+        sps = max(sps, run_env())
+        raw = max(raw, run_physics())
     env.reset(seed=1)
     proj = per_call_us(lambda: env._joint_rates(actions[0]), 2000)
     reset_ms = per_call_us(lambda: env.reset(), 200) / 1e3
@@ -131,7 +135,7 @@ def env_rows(n_steps: int) -> list[tuple[str, float]]:
         ("DualArmCarry-v0 env steps/s (master mode, random actions, no rendering)", sps),
         ("raw physics: mj_step x frame_skip=20 replaying the env's controls, steps/s", raw),
         ("env / raw physics ratio (target >= 0.70)", sps / raw),
-        ("projection cost per step (master mode) [us]", proj),
+        ("projection cost per step, master mode: kinematics at q_ref + projection kernel [us]", proj),
         ("reset time, including 0.1 s of simulated settling [ms]", reset_ms),
     ]
 

@@ -474,11 +474,11 @@ class DualArmCarryEnv(MujocoEnv):
                 f"action must have shape ({self._n_act},) for action_mode={self.action_mode!r}, "
                 f"got shape {a.shape}"
             )
-        # One dot product tells a finite action (the usual case) apart; only then look closer.
-        if not math.isfinite(a @ a) and not np.isfinite(a).all():
+        out = np.empty(self._n_act)  # a new array: never the caller's
+        if not kernels.clip_action(a, out):
             bad = np.flatnonzero(~np.isfinite(a)).tolist()
             raise InvalidInput(f"action has non-finite entries at indices {bad}: {a}")
-        return np.minimum(np.maximum(a, -1.0), 1.0)  # a new array: never the caller's
+        return out
 
     def step(self, action):
         a = self._check_action(action)
@@ -488,10 +488,10 @@ class DualArmCarryEnv(MujocoEnv):
         )
         mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
         self._elapsed += 1
-        obs, finite = self._observe(a)
-        physics_error = self._physics_error(finite)
+        obs, finite, n_warn = self._observe(a)
+        physics_error = self._physics_error(finite, n_warn)
         broke = self._check_grip()  # on a break, obs and info keep the wrench that broke it
-        reward, info = self._get_rew(a, broke)
+        reward, info = self._get_rew(broke)
         info.update(
             scale=scale, cond_left=cond_l, cond_right=cond_r,
             grasp_broken=not self._both_ok, physics_error=physics_error,
@@ -508,8 +508,7 @@ class DualArmCarryEnv(MujocoEnv):
         self.data.ctrl[:] = ctrl
         mujoco.mj_step(self.model, self.data, nstep=n_frames)
 
-    def _physics_error(self, finite: bool = True) -> str | None:
-        n_warn = int(self._warn_n.sum())
+    def _physics_error(self, finite: bool, n_warn: int) -> str | None:
         if n_warn > self._warn0:
             counts = self._warn_n
             names = [mujoco.mjtWarning(i).name for i in range(len(counts)) if counts[i] > 0]
@@ -517,27 +516,26 @@ class DualArmCarryEnv(MujocoEnv):
             return "MuJoCo warning: " + ", ".join(names)
         return None if finite else "non-finite state"
 
-    def _observe(self, action: np.ndarray) -> tuple[np.ndarray, bool]:
-        """Measure once (``self._meas``, see :data:`dualarm_env.kernels.MEAS_SIZE`) and build the
-        observation; also pushes the joint angles into the jerk history. Returns
-        ``(obs, state is finite)``."""
+    def _observe(self, action: np.ndarray) -> tuple[np.ndarray, bool, int]:
+        """Measure once (``self._meas``, layout in :data:`dualarm_env.kernels.MEAS_SIZE`), push
+        the joint angles into the jerk history, build the observation. Returns ``(obs, state is
+        finite, MuJoCo's total warning count)``."""
         if self._both_ok:
             f = self.data.efc_force[:12]  # weld forces on the hands, left then right
         else:
             f = -self.grasp_wrenches().ravel()
         p_l, R_l, p_r, R_r = self._poses
         obs = np.empty(self._obs_buf.shape, np.float32)
-        finite = kernels.observe(
+        self._hist_i = slot = (self._hist_i + 1) & 3
+        finite, n_warn = kernels.observe(
             f, p_l, R_l, p_r, R_r, self._rel0_R, self._rel0_p, self._both_ok, self._qpos,
             self._qvel, self._obj_qpos, self._goal_pos, self._goal_quat,
-            min(self._elapsed / self.max_episode_steps, 1.0), action,
+            min(self._elapsed / self.max_episode_steps, 1.0), action, self._prev_action,
+            self._q_hist, slot, self._jerk_coef, self._warn_n,
             self._obs_low64, self._obs_high64, self._obs_buf, obs, self._meas,
         )
         self._m = self._meas.tolist()
-        # joint history for the jerk term (a ring buffer; row self._hist_i is the newest)
-        self._hist_i = i = (self._hist_i + 1) & 3
-        self._q_hist[i] = self._qpos[:12]
-        return obs, finite
+        return obs, finite, n_warn
 
     def _check_grip(self) -> bool:
         broke = False
@@ -550,20 +548,16 @@ class DualArmCarryEnv(MujocoEnv):
         self._both_ok = self._grasp_ok[0] and self._grasp_ok[1]
         return broke
 
-    def _get_rew(self, action: np.ndarray, broke: bool):
+    def _get_rew(self, broke: bool):
         m = self._m
         pos_err, rot_err, f_int = m[13], m[14], m[10]
         success = pos_err < self.success_pos_tol and rot_err < self._success_rot_tol and self._both_ok
-        da = action - self._prev_action
-        if self._elapsed >= 3:
-            jerk = self._jerk_coef[self._hist_i] @ self._q_hist  # third difference / dt^3
-            jerk_term = -self.joint_jerk_weight * float(jerk @ jerk) / 12.0
-        else:
-            jerk_term = 0.0
+        # mean squared jerk of the 12 joints (third differences need 3 steps of history)
+        jerk_term = -self.joint_jerk_weight * m[15] / 12.0 if self._elapsed >= 3 else 0.0
         r_pos = -self.pos_weight * pos_err
         r_rot = -self.rot_weight * rot_err
         r_success = self.success_weight if success else 0.0
-        r_rate = -self.action_rate_weight * float(da @ da)
+        r_rate = -self.action_rate_weight * m[16]
         r_force = -self.internal_force_weight * abs(f_int)
         r_drop = -self.drop_weight if broke else 0.0
         reward = r_pos + r_rot + r_success + r_rate + jerk_term + r_force + r_drop
@@ -638,7 +632,7 @@ class DualArmCarryEnv(MujocoEnv):
         self._q_hist[:] = d.qpos[:12]
         self._hist_i = 0
         self._elapsed = 0
-        obs, _ = self._observe(self._prev_action)
+        obs, _, _ = self._observe(self._prev_action)
         return obs
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):

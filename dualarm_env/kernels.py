@@ -41,6 +41,7 @@ __all__ = [
     "jacobi_svd",
     "joint_rates",
     "advance_reference",
+    "clip_action",
     "observe",
     "MEAS_SIZE",
 ]
@@ -48,9 +49,11 @@ __all__ = [
 MODE_IDS = {"master": 0, "object": 1, "projected": 2, "free": 3}
 
 # Layout of the measurement vector written by :func:`observe`.
-MEAS_SIZE = 15
-# dp (3) goal - object [m] | dr (3) rotation vector object -> goal [rad] | force_l, force_r [N] |
-# torque_l, torque_r [N m] | f_int [N] | grasp pos err [m] | grasp rot err [rad] | |dp| | |dr|
+MEAS_SIZE = 17
+# 0-2 dp, goal - object [m] | 3-5 dr, rotation vector object -> goal [rad] | 6, 7 force_l,
+# force_r [N] | 8, 9 torque_l, torque_r [N m] | 10 f_int [N] | 11 grasp pos err [m] |
+# 12 grasp rot err [rad] | 13 |dp| | 14 |dr| | 15 sum of squared joint jerks [rad^2/s^6] |
+# 16 |a - a_prev|^2
 
 
 @_jit
@@ -387,21 +390,36 @@ def advance_reference(q_ref, qd, dt, ff, ctrl_lo, ctrl_hi, ctrl):
 
 
 @_jit
+def clip_action(a, out):
+    """``out = clip(a, -1, 1)``; returns whether every entry of ``a`` is finite."""
+    finite = True
+    for i in range(a.shape[0]):
+        x = a[i]
+        if not math.isfinite(x):
+            finite = False
+        out[i] = min(max(x, -1.0), 1.0)
+    return finite
+
+
+@_jit
 def _norm3(x, i):
     return math.sqrt(x[i] * x[i] + x[i + 1] * x[i + 1] + x[i + 2] * x[i + 2])
 
 
 @_jit
 def observe(f, p_l, R_l, p_r, R_r, rel0_R, rel0_p, both_ok, qpos, qvel, obj, goal_pos, goal_quat,
-            frac, action, lo, hi, buf, obs, meas):
+            frac, action, prev_action, q_hist, slot, jerk_coef, warnings, lo, hi, buf, obs, meas):
     """Measurements and the observation after a step.
 
     ``f`` (12,): the two welds' forces on the hands (MuJoCo's ``efc_force`` rows: force, torque
     of the left, then the right; the object gets their negatives). ``p``/``R``: measured tool
     poses; ``rel0_R``/``rel0_p``: the hands' relative pose at reset; ``obj``: the object's qpos
-    address; ``frac``: elapsed fraction. Writes ``meas`` (:data:`MEAS_SIZE`, see the layout
-    above), the float64 observation ``buf`` (entries 31-37, the goal, are left as they are) and
-    ``obs`` = ``buf`` clipped to ``[lo, hi]`` as float32. Returns whether qpos and qvel are finite.
+    address; ``frac``: elapsed fraction. ``q_hist`` (4, 12): ring buffer of joint angles,
+    this step's go into row ``slot``; ``jerk_coef[slot]`` weights its rows into the third
+    difference over dt^3. ``warnings``: MuJoCo's warning counters. Writes ``meas``
+    (:data:`MEAS_SIZE`, see the layout above), the float64 observation ``buf`` (entries 31-37,
+    the goal, are left as they are) and ``obs`` = ``buf`` clipped to ``[lo, hi]`` as float32.
+    Returns ``(qpos and qvel are finite, total warning count)``.
     """
     # goal error: position, and the rotation vector of goal * conj(q_obj) (mju_quat2Vel's wrap)
     aw, ax, ay, az = goal_quat[0], goal_quat[1], goal_quat[2], goal_quat[3]
@@ -477,4 +495,22 @@ def observe(f, p_l, R_l, p_r, R_r, rel0_R, rel0_p, both_ok, qpos, qvel, obj, goa
         buf[52 + i] = action[i]
     for i in range(buf.shape[0]):
         obs[i] = min(max(buf[i], lo[i]), hi[i])
-    return finite
+    # smoothness: joint jerk by third differences of the history, and the action change
+    for i in range(12):
+        q_hist[slot, i] = qpos[i]
+    jsq = 0.0
+    for i in range(12):
+        acc = 0.0
+        for j in range(4):
+            acc += jerk_coef[slot, j] * q_hist[j, i]
+        jsq += acc * acc
+    meas[15] = jsq
+    dsq = 0.0
+    for i in range(action.shape[0]):
+        d = action[i] - prev_action[i]
+        dsq += d * d
+    meas[16] = dsq
+    n_warn = 0
+    for i in range(warnings.shape[0]):
+        n_warn += warnings[i]
+    return finite, n_warn

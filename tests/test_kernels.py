@@ -153,7 +153,7 @@ def test_observe_kernel_matches_the_public_measurements():
                 # the grasp rotation error is near zero, where acos amplifies rounding to 1e-8 rad
                 assert m[12] == pytest.approx(ref[12], abs=3e-8)
                 after_break += not all(was)
-            np.testing.assert_allclose(m[13:], ref[13:], rtol=1e-9, atol=1e-12)
+            np.testing.assert_allclose(m[13:15], ref[13:], rtol=1e-9, atol=1e-12)
             np.testing.assert_array_equal(obs[38:51], m[:13].astype(np.float32))
             assert info["internal_force"] == m[10] and info["grasp_error_pos"] == m[11]
             checked += 1
@@ -177,3 +177,26 @@ def test_cholesky_solve_matches_numpy():
         x = np.empty(6)
         kernels._cholesky_solve(M, b, x)
         np.testing.assert_allclose(x, np.linalg.solve(M, b), rtol=1e-9, atol=1e-12)
+
+
+def test_smoothness_terms_match_differences_of_the_recorded_trajectory():
+    """``reward_joint_jerk`` and ``reward_action_rate`` against numpy differences of what the
+    episode recorded (measured joint angles after each step, the clipped actions)."""
+    env = DualArmCarryEnv(joint_jerk_weight=1e-6, action_rate_weight=0.3)
+    env.reset(seed=7)
+    rng = np.random.default_rng(8)
+    q = [env.data.qpos[:12].copy()]
+    actions = [np.zeros(6)]
+    for _ in range(40):
+        a = rng.uniform(-1.2, 1.2, 6)
+        _, _, _, _, info = env.step(a)
+        q.append(env.data.qpos[:12].copy())
+        actions.append(np.clip(a, -1, 1))
+        k = len(q) - 1  # steps taken
+        da = actions[-1] - actions[-2]
+        assert info["reward_action_rate"] == pytest.approx(-0.3 * da @ da, rel=1e-12, abs=1e-15)
+        if k >= 3:
+            jerk = np.diff(np.array(q[-4:]), 3, axis=0)[0] / env.dt**3
+            assert info["reward_joint_jerk"] == pytest.approx(-1e-6 * np.mean(jerk**2), rel=1e-7)
+        else:
+            assert info["reward_joint_jerk"] == 0.0
