@@ -48,7 +48,10 @@ class DualArmCarryEnv(MujocoEnv):
 
     ## Action Space
     ``Box(-1, 1)``; values outside are clipped to the box; NaN/inf or a wrong shape raise
-    ``ValueError``. With ``v = max_joint_speed`` [rad/s]:
+    ``ValueError``. With ``action_smoothing = b > 0`` the clipped action ``a_t`` first passes a
+    first-order low-pass, ``c_t = b c_{t-1} + (1 - b) a_t`` (``c = 0`` at reset; time constant
+    ``dt / (1 - b)``), and ``c_t`` is what the table below calls the action; ``b = 0`` (the
+    default) gives ``c_t = a_t``. With ``v = max_joint_speed`` [rad/s]:
 
     | action_mode | dim | meaning of the action |
     |---|---|---|
@@ -90,7 +93,7 @@ class DualArmCarryEnv(MujocoEnv):
     | 49 | grasp position error (hands' relative pose vs. at reset) | m | 0 to 10 |
     | 50 | grasp rotation error | rad | 0 to pi |
     | 51 | fraction of the episode elapsed, step / max_episode_steps | - | 0 to 1 |
-    | 52- | previous action (6 or 12 entries) | - | +-1 |
+    | 52- | previous command ``c_t`` (6 or 12 entries; the clipped action when ``action_smoothing`` = 0) | - | +-1 |
 
     ## Rewards
     ``reward = sum of info["reward_<term>"]``:
@@ -100,7 +103,7 @@ class DualArmCarryEnv(MujocoEnv):
     | ``pos`` | ``-pos_weight * |p_goal - p_obj|`` [per m] |
     | ``rot`` | ``-rot_weight * angle(R_goal R_obj^T)`` [per rad] |
     | ``success`` | ``+success_weight`` on a step that meets the success tolerances |
-    | ``action_rate`` | ``-action_rate_weight * |a_t - a_{t-1}|^2`` |
+    | ``action_rate`` | ``-action_rate_weight * |a_t - a_{t-1}|^2`` (the agent's clipped actions; ``a_0 = 0``) |
     | ``joint_jerk`` | ``-joint_jerk_weight * mean(jerk^2)``, jerk [rad/s^3] of the measured joint angles by third differences at the control rate |
     | ``internal_force`` | ``-internal_force_weight * |f_int|`` [per N] |
     | ``drop`` | ``-drop_weight`` on the step a grasp breaks |
@@ -145,6 +148,7 @@ class DualArmCarryEnv(MujocoEnv):
     | max_object_speed | 0.15 | object speed at action 1, "object" mode [m/s] |
     | max_object_angular_speed | 0.5 | object angular speed at action 1, "object" mode [rad/s] |
     | closure_gain | 10.0 | grasp-error feedback gain k [1/s] |
+    | action_smoothing | 0.0 | low-pass coefficient b of the action, in [0, 1); 0 = off |
     | pos_weight | 5.0 | weight of the position error term |
     | rot_weight | 1.0 | weight of the orientation error term |
     | success_weight | 10.0 | success bonus |
@@ -185,6 +189,7 @@ class DualArmCarryEnv(MujocoEnv):
         max_object_speed: float = 0.15,
         max_object_angular_speed: float = 0.5,
         closure_gain: float = 10.0,
+        action_smoothing: float = 0.0,
         pos_weight: float = 5.0,
         rot_weight: float = 1.0,
         success_weight: float = 10.0,
@@ -255,6 +260,8 @@ class DualArmCarryEnv(MujocoEnv):
             "joint_jerk_weight", "internal_force_weight", "drop_weight", "com_offset_range",
         ):
             need(_finite_number(kw[key]) and kw[key] >= 0, key, "a finite number >= 0")
+        need(_finite_number(kw["action_smoothing"]) and 0 <= kw["action_smoothing"] < 1,
+             "action_smoothing", "a number in [0, 1)")
         mr = kw["object_mass_range"]
         need(
             isinstance(mr, (tuple, list)) and len(mr) == 2 and all(_finite_number(v) for v in mr)
@@ -324,6 +331,7 @@ class DualArmCarryEnv(MujocoEnv):
         self._obs_buf = np.zeros(self._obs_low.shape)
         self._q_ref = np.zeros(12)
         self._prev_action = np.zeros(self._n_act)
+        self._command = np.zeros(self._n_act)
         self._q_hist = np.zeros((4, 12))
         self._hist_i = 0
         self._elapsed = 0
@@ -482,13 +490,15 @@ class DualArmCarryEnv(MujocoEnv):
 
     def step(self, action):
         a = self._check_action(action)
-        qd, scale, cond_l, cond_r = self._joint_rates(a)
+        b = self.action_smoothing
+        c = a if b == 0 else b * self._command + (1.0 - b) * a  # the low-pass, when on
+        qd, scale, cond_l, cond_r = self._joint_rates(c)
         kernels.advance_reference(
             self._q_ref, qd, self._dt_ctrl, self._ff, self._ctrl_lo, self._ctrl_hi, self._ctrl
         )
         mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
         self._elapsed += 1
-        obs, finite, n_warn = self._observe(a)
+        obs, finite, n_warn = self._observe(c, a)
         physics_error = self._physics_error(finite, n_warn)
         broke = self._check_grip()  # on a break, obs and info keep the wrench that broke it
         reward, info = self._get_rew(broke)
@@ -497,6 +507,7 @@ class DualArmCarryEnv(MujocoEnv):
             grasp_broken=not self._both_ok, physics_error=physics_error,
         )
         self._prev_action = a
+        self._command = c
         if self.render_mode == "human":
             self.render()
         terminated = broke or (info["is_success"] and self.terminate_on_success)
@@ -516,7 +527,7 @@ class DualArmCarryEnv(MujocoEnv):
             return "MuJoCo warning: " + ", ".join(names)
         return None if finite else "non-finite state"
 
-    def _observe(self, action: np.ndarray) -> tuple[np.ndarray, bool, int]:
+    def _observe(self, command: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, bool, int]:
         """Measure once (``self._meas``, layout in :data:`dualarm_env.kernels.MEAS_SIZE`), push
         the joint angles into the jerk history, build the observation. Returns ``(obs, state is
         finite, MuJoCo's total warning count)``."""
@@ -530,7 +541,7 @@ class DualArmCarryEnv(MujocoEnv):
         finite, n_warn = kernels.observe(
             f, p_l, R_l, p_r, R_r, self._rel0_R, self._rel0_p, self._both_ok, self._qpos,
             self._qvel, self._obj_qpos, self._goal_pos, self._goal_quat,
-            min(self._elapsed / self.max_episode_steps, 1.0), action, self._prev_action,
+            min(self._elapsed / self.max_episode_steps, 1.0), command, action, self._prev_action,
             self._q_hist, slot, self._jerk_coef, self._warn_n,
             self._obs_low64, self._obs_high64, self._obs_buf, obs, self._meas,
         )
@@ -632,7 +643,8 @@ class DualArmCarryEnv(MujocoEnv):
         self._q_hist[:] = d.qpos[:12]
         self._hist_i = 0
         self._elapsed = 0
-        obs, _, _ = self._observe(self._prev_action)
+        self._command = np.zeros(self._n_act)
+        obs, _, _ = self._observe(self._command, self._prev_action)
         return obs
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):

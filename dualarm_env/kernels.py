@@ -408,13 +408,15 @@ def _norm3(x, i):
 
 @_jit
 def observe(f, p_l, R_l, p_r, R_r, rel0_R, rel0_p, both_ok, qpos, qvel, obj, goal_pos, goal_quat,
-            frac, action, prev_action, q_hist, slot, jerk_coef, warnings, lo, hi, buf, obs, meas):
+            frac, command, action, prev_action, q_hist, slot, jerk_coef, warnings, lo, hi, buf, obs,
+            meas):
     """Measurements and the observation after a step.
 
     ``f`` (12,): the two welds' forces on the hands (MuJoCo's ``efc_force`` rows: force, torque
     of the left, then the right; the object gets their negatives). ``p``/``R``: measured tool
     poses; ``rel0_R``/``rel0_p``: the hands' relative pose at reset; ``obj``: the object's qpos
-    address; ``frac``: elapsed fraction. ``q_hist`` (4, 12): ring buffer of joint angles,
+    address; ``frac``: elapsed fraction; ``command``: the (smoothed) action the step applied,
+    observed; ``action``, ``prev_action``: the agent's, for the action change. ``q_hist`` (4, 12): ring buffer of joint angles,
     this step's go into row ``slot``; ``jerk_coef[slot]`` weights its rows into the third
     difference over dt^3. ``warnings``: MuJoCo's warning counters. Writes ``meas``
     (:data:`MEAS_SIZE`, see the layout above), the float64 observation ``buf`` (entries 31-37,
@@ -491,8 +493,8 @@ def observe(f, p_l, R_l, p_r, R_r, rel0_R, rel0_p, both_ok, qpos, qvel, obj, goa
     for i in range(13):
         buf[38 + i] = meas[i]
     buf[51] = frac
-    for i in range(action.shape[0]):
-        buf[52 + i] = action[i]
+    for i in range(command.shape[0]):
+        buf[52 + i] = command[i]
     for i in range(buf.shape[0]):
         obs[i] = min(max(buf[i], lo[i]), hi[i])
     # smoothness: joint jerk by third differences of the history, and the action change
