@@ -250,6 +250,7 @@ def test_reset_options_fix_start_goal_and_payload():
         (dict(pos_weight=-1.0), "pos_weight"),
         (dict(object_mass_range=(0.5, 0.1)), "object_mass_range"),
         (dict(grip_force_limit=float("nan")), "grip_force_limit"),
+        (dict(action_smoothing=1.0), r"action_smoothing=1.0 is invalid: expected a number in \[0, 1\)"),
     ],
 )
 def test_invalid_constructor_arguments_name_the_key(kw, match):
@@ -342,3 +343,28 @@ def test_payload_mass_and_com_offset_take_effect():
         env.step(np.zeros(6))
     w = u.grasp_wrenches()
     assert w[:, 2].sum() == pytest.approx(0.6 * 9.81, rel=0.05)
+
+
+def test_action_smoothing_is_a_low_pass_on_the_command():
+    """With b > 0 the env applies c_t = b c_{t-1} + (1 - b) a_t: the same rollout as an env without
+    smoothing fed c_t, except the action-rate term, which stays on the agent's actions."""
+    b = 0.8
+    smooth = gym.make("DualArmCarry-v0", action_smoothing=b).unwrapped
+    plain = gym.make("DualArmCarry-v0").unwrapped
+    o1, _ = smooth.reset(seed=21)
+    o2, _ = plain.reset(seed=21)
+    np.testing.assert_array_equal(o1, o2)
+    rng = np.random.default_rng(22)
+    c = np.zeros(6)
+    a_prev = np.zeros(6)
+    for _ in range(30):
+        a = rng.uniform(-1.3, 1.3, 6)
+        a_clip = np.clip(a, -1, 1)
+        c = b * c + (1 - b) * a_clip
+        o1, r1, *_, i1 = smooth.step(a)
+        o2, r2, *_, i2 = plain.step(c)
+        np.testing.assert_array_equal(o1, o2)  # the observation holds the command c_t
+        np.testing.assert_allclose(o1[52:], c.astype(np.float32))
+        assert i1["reward_action_rate"] == pytest.approx(-0.05 * np.sum((a_clip - a_prev) ** 2), rel=1e-12)
+        assert r1 - i1["reward_action_rate"] == pytest.approx(r2 - i2["reward_action_rate"], abs=1e-12)
+        a_prev = a_clip
