@@ -4,7 +4,8 @@
 # The env's reward terms keep their defaults, smoothness penalties (action_rate_weight 0.05,
 # joint_jerk_weight 2e-8) included; configs/sac_nosmooth.yaml is the ablation without them.
 # This config made benchmarks/policies/sac_master (100/100 on the benchmark, RMS joint jerk
-# 232 rad/s^3 against 288 for the ablation). Raising the smoothness weights did not help SAC
+# 232 rad/s^3 against 289 for the ablation); configs/sac_lowpass.yaml adds the env's action
+# low-pass and made sac_master_lowpass (100/100, 126 rad/s^3). Raising the smoothness weights did not help SAC
 # within the budget: at 0.25 / 2e-7 it solved 32/100 after 100k steps (jerk 293), at 1.0 / 1e-6
 # none of 10 evaluation episodes after 100k steps.
 # configs/sac_nosmooth.yaml is the ablation with both set to 0.

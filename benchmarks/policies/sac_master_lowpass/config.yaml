@@ -1,0 +1,68 @@
+# Resolved by train/train.py; resume with: python train/train.py --resume runs/sac_lowpass_s0
+algo: sac
+env_id: DualArmCarry-v0
+seed: 0
+config_file: /work/main/configs/sac_lowpass.yaml
+n_timesteps: 150000
+n_envs: 1
+vec_env: dummy
+normalize: {norm_obs: true, norm_reward: false, gamma: 0.98}
+policy: MlpPolicy
+max_episode_steps: null
+noise_type: null
+noise_std: 0.1
+env_kwargs: {action_smoothing: 0.8}
+env_config: null
+env_kwargs_effective:
+  action_mode: master
+  task: default
+  frame_skip: 20
+  max_joint_speed: 1.0
+  max_object_speed: 0.15
+  max_object_angular_speed: 0.5
+  closure_gain: 10.0
+  action_smoothing: 0.8
+  pos_weight: 5.0
+  rot_weight: 1.0
+  success_weight: 10.0
+  action_rate_weight: 0.05
+  joint_jerk_weight: 2.0e-08
+  internal_force_weight: 0.01
+  drop_weight: 50.0
+  success_pos_tol: 0.01
+  success_rot_tol_deg: 5.0
+  terminate_on_success: true
+  grip_force_limit: 30.0
+  grip_torque_limit: 3.0
+  object_mass_range: [0.3, 0.5]
+  com_offset_range: 0.02
+  max_episode_steps: 250
+  config: null
+  render_mode: null
+  width: 480
+  height: 480
+  camera_name: front
+hyperparams:
+  learning_rate: 0.00073
+  buffer_size: 300000
+  batch_size: 256
+  learning_starts: 2000
+  gamma: 0.98
+  tau: 0.005
+  train_freq: 8
+  gradient_steps: 4
+  ent_coef: auto
+  policy_kwargs:
+    net_arch: [256, 256]
+    activation_fn: relu
+eval: {freq: 10000, episodes: 10, seed: 10000, deterministic: true}
+checkpoint_freq: 50000
+device: cpu
+torch_threads: 1
+command: python train/train.py --algo sac --config configs/sac_lowpass.yaml --seed 0 --run-name sac_lowpass_s0
+  --no-progress
+created: '2026-12-13T03:48:08'
+versions: {python: 3.11.7, stable_baselines3: 2.9.2, torch: 2.13.0+cpu, gymnasium: 1.4.0, mujoco: 4.0.1,
+  numpy: 2.4.6, dualarm_env: 0.1.0}
+resumes: []
+run_dir: runs/sac_lowpass_s0
