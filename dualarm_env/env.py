@@ -14,6 +14,7 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 from . import kinematics as K
 from . import model as M
 from . import kernels
+from . import projection as P
 from .config import load_env_config
 from .exceptions import InvalidInput
 from .tasks import TASK_PRESETS, hold, pose_table
@@ -308,7 +309,8 @@ class DualArmCarryEnv(MujocoEnv):
         # kernels.joint_rates' parameters; entries 0-3 are refreshed from the attributes each step
         self._prm = np.array([
             self.max_joint_speed, self.max_object_speed, self.max_object_angular_speed,
-            self.closure_gain, 1.0 / self.dt, 0.02, 0.05, _RESIDUAL_LINEAR, _RESIDUAL_ANGULAR, 1e-3,
+            self.closure_gain, 1.0 / self.dt, P.PINV_EPS, P.PINV_LAMBDA_MAX, _RESIDUAL_LINEAR,
+            _RESIDUAL_ANGULAR, P.PROJECTION_DAMPING,
         ])
         self._meas = np.zeros(kernels.MEAS_SIZE)
         self._m = self._meas.tolist()
@@ -415,11 +417,8 @@ class DualArmCarryEnv(MujocoEnv):
 
     # ------------------------------------------------------------------ measurements
     def _hand_poses(self):
-        d = self.data
-        return (
-            d.site_xpos[self._site_l], d.site_xmat[self._site_l].reshape(3, 3),
-            d.site_xpos[self._site_r], d.site_xmat[self._site_r].reshape(3, 3),
-        )
+        """Measured tool poses ``(p_l, R_l, p_r, R_r)`` (views into MuJoCo's data)."""
+        return self._poses
 
     def _relative_hand_pose(self) -> np.ndarray:
         p_l, R_l, p_r, R_r = self._hand_poses()

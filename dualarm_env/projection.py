@@ -28,6 +28,9 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = [
+    "PINV_EPS",
+    "PINV_LAMBDA_MAX",
+    "PROJECTION_DAMPING",
     "twist_transfer",
     "condition_number",
     "damped_pinv",
@@ -39,6 +42,11 @@ __all__ = [
     "residual_scale",
     "feasible_scale",
 ]
+
+
+PINV_EPS = 0.02  # singular value below which the pseudo-inverse is damped
+PINV_LAMBDA_MAX = 0.05  # damping at a singularity
+PROJECTION_DAMPING = 1e-3  # regularisation of A A^T in project_joint_velocities
 
 
 def twist_transfer(r) -> np.ndarray:
@@ -56,7 +64,7 @@ def condition_number(J) -> float:
     return float(S[0] / S[-1]) if S[-1] > 0 else float("inf")
 
 
-def damped_pinv(J, eps: float = 0.02, lam_max: float = 0.05) -> tuple[np.ndarray, float]:
+def damped_pinv(J, eps: float = PINV_EPS, lam_max: float = PINV_LAMBDA_MAX) -> tuple[np.ndarray, float]:
     """Damped pseudo-inverse of a square or wide Jacobian, and its condition number.
 
     See :func:`damped_pinv_info`, which also says whether damping was applied.
@@ -65,7 +73,7 @@ def damped_pinv(J, eps: float = 0.02, lam_max: float = 0.05) -> tuple[np.ndarray
     return J_pinv, cond
 
 
-def damped_pinv_info(J, eps: float = 0.02, lam_max: float = 0.05) -> tuple[np.ndarray, float, bool]:
+def damped_pinv_info(J, eps: float = PINV_EPS, lam_max: float = PINV_LAMBDA_MAX) -> tuple[np.ndarray, float, bool]:
     """``(J_pinv, cond, damped)``: the damped pseudo-inverse, ``sigma_max / sigma_min`` and
     whether ``sigma_min < eps`` (else ``J_pinv`` is the exact inverse).
 
@@ -123,7 +131,7 @@ def object_twist(
 
 
 def project_joint_velocities(
-    u, J_l, J_r, r, fb_twist, damping: float = 1e-3
+    u, J_l, J_r, r, fb_twist, damping: float = PROJECTION_DAMPING
 ) -> tuple[np.ndarray, np.ndarray]:
     """Closest constraint-satisfying rates to ``u`` (12,) in the Euclidean joint-rate metric.
 
