@@ -4,7 +4,7 @@
 works without the import.
 """
 
-from gymnasium.envs.registration import register, registry
+from gymnasium.envs.registration import WrapperSpec, register, registry
 
 from . import kinematics
 from .exceptions import ConfigError, DualArmError, IKNotConverged, InvalidInput, TrajectoryFileError
@@ -27,6 +27,8 @@ if "DualArmCarry-v0" not in registry:
         id="DualArmCarry-v0",
         entry_point="dualarm_env.env:DualArmCarryEnv",
         max_episode_steps=250,
+        # not a wrapper: tells the env its TimeLimit's length (the elapsed-time observation's horizon)
+        additional_wrappers=(WrapperSpec("sync_horizon", "dualarm_env.env:sync_horizon", {}),),
     )
 
 

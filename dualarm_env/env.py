@@ -1,4 +1,9 @@
-"""``DualArmCarry-v0``: two arms carry one grasped bar to a goal pose (MuJoCo, Gymnasium)."""
+"""``DualArmCarry-v0``: two arms carry one grasped bar to a goal pose (MuJoCo, Gymnasium).
+
+(Over 600 lines on purpose: about 210 of them are the class docstring, which is the env's
+specification; the rest is one step pipeline and its reset, kept together so it reads top to
+bottom. Argument checks and pose helpers live in :mod:`dualarm_env.env_checks`.)
+"""
 
 from __future__ import annotations
 
@@ -6,28 +11,43 @@ import math
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import mujoco
 import numpy as np
 from gymnasium import spaces
 from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
+from gymnasium.wrappers import TimeLimit
 
+from . import kernels
 from . import kinematics as K
 from . import model as M
-from . import kernels
 from . import projection as P
-from .config import load_env_config
-from .exceptions import InvalidInput
+from .env_checks import com_offset, mat2quat, payload_mass, pose_from_7, validate_render, vector
+from .exceptions import InvalidInput, ResetNeeded
+from .layout import (
+    MEAS_ACTION_RATE,
+    MEAS_F_INT,
+    MEAS_FORCE_L,
+    MEAS_FORCE_R,
+    MEAS_GRASP_POS,
+    MEAS_GRASP_ROT,
+    MEAS_JERK_SQ,
+    MEAS_POS_ERR,
+    MEAS_ROT_ERR,
+    MEAS_SIZE,
+    MEAS_TORQUE_L,
+    OBS,
+    obs_bounds,
+)
+from .params import ACTION_MODES, PARAM_NAMES, EnvParams
 from .tasks import TASK_PRESETS, hold, pose_table
 
-__all__ = ["DualArmCarryEnv", "ACTION_MODES", "TASK_PRESETS"]
+__all__ = ["DualArmCarryEnv", "ACTION_MODES", "TASK_PRESETS", "sync_horizon"]
 
-ACTION_MODES = ("master", "object", "projected", "free")
+_DEFAULT_HORIZON = 250  # steps (5 s): the registered TimeLimit and a raw env's horizon
 
 _SETTLE_STEPS = 100  # physics steps (0.1 s) the arms settle under the payload at reset
 _MAX_GOAL_DRAWS = 16  # redraws of a goal closer than min_goal_distance to the start
-# Largest relative twist of the hands the feed-forward command may leave [m/s], [rad/s].
-_RESIDUAL_LINEAR = 0.002
-_RESIDUAL_ANGULAR = 0.02
 
 
 class DualArmCarryEnv(MujocoEnv):
@@ -74,7 +94,8 @@ class DualArmCarryEnv(MujocoEnv):
 
     ## Observation Space
     ``Box(low, high, (58,) or (64,), float32)``; world frame, quaternions (w, x, y, z); every entry
-    is clipped to the range below:
+    is clipped to the range below. The layout is defined once, by name, in
+    :data:`dualarm_env.layout.OBS` (``obs[OBS["goal_pos"]]``); a test holds this table to it:
 
     | index | meaning | unit | range |
     |---|---|---|---|
@@ -93,7 +114,7 @@ class DualArmCarryEnv(MujocoEnv):
     | 48 | internal force between the hands (+ stretch, - squeeze) | N | +-1e4 |
     | 49 | grasp position error (hands' relative pose vs. at reset) | m | 0 to 10 |
     | 50 | grasp rotation error | rad | 0 to pi |
-    | 51 | fraction of the episode elapsed, step / max_episode_steps | - | 0 to 1 |
+    | 51 | fraction of the episode elapsed, step / ``max_episode_steps`` (the TimeLimit's horizon) | - | 0 to 1 |
     | 52- | previous command ``c_t`` (6 or 12 entries; the clipped action when ``action_smoothing`` = 0) | - | +-1 |
 
     ## Rewards
@@ -121,16 +142,20 @@ class DualArmCarryEnv(MujocoEnv):
     (the bar sags by about 2 mm and 0.5 deg at 0.45 kg), the payload mass is uniform in
     ``object_mass_range`` [kg] and its centre-of-mass offset uniform in
     ``[-com_offset_range, com_offset_range]^3`` [m]. ``reset(options=...)`` accepts
-    ``start_pose``/``goal_pose`` (7-vectors: position [m], quaternion) and ``object_mass``
-    [kg], ``com_offset`` (3,) [m].
+    ``start_pose``/``goal_pose`` (7-vectors: position [m], quaternion; each must be holdable
+    by both arms, checked by IK), ``object_mass`` [kg] and ``com_offset`` (3,) [m] within the
+    supported payloads (0.01 to 1.0 kg, at most 0.04 m per axis; ``params.PAYLOAD_MASS_LIMITS``).
 
     ## Episode End
     Terminates on success (if ``terminate_on_success``) — bar within ``success_pos_tol`` [m] and
     ``success_rot_tol_deg`` [deg] of the goal with both grasps intact — or when a grasp breaks:
     a hand's grasp force exceeds ``grip_force_limit`` [N] or its torque ``grip_torque_limit``
-    [N m]; that weld is released. Truncates on a physics error (MuJoCo warning or non-finite
-    state; ``info["physics_error"]`` says which) and, through ``gymnasium.make``, after
-    ``max_episode_steps`` = 250.
+    [N m]; that weld is released (with ``terminate_on_grasp_break=False`` the episode goes on
+    with the other hand). Truncates on a physics error (MuJoCo warning or non-finite state;
+    ``info["physics_error"]`` says which; a warning while reset settles the payload is reported
+    in reset's ``info["physics_error"]`` and ends the first step) and, through
+    ``gymnasium.make``, after ``max_episode_steps`` = 250. After an end (termination or physics
+    error), ``step`` raises ``ResetNeeded`` until ``reset``, as it does before the first reset.
 
     ## Info
     Every ``reward_<term>``; ``is_success`` (bool); ``pos_error`` [m] and ``rot_error`` [rad] to
@@ -140,141 +165,129 @@ class DualArmCarryEnv(MujocoEnv):
     ``physics_error`` (None or the reason). ``metadata["mujoco_version"]`` is MuJoCo's version.
 
     ## Arguments
+    Precedence: the defaults below < the preset ``config`` < explicit keyword arguments. The
+    parameters (all rows but ``config`` and the rendering ones) form the frozen
+    :class:`~dualarm_env.params.EnvParams` ``env.params``; ``env.<name>`` reads one, and
+    assigning it raises ``AttributeError``. Bad values raise ``InvalidInput`` naming the argument
+    (and the preset file it came from).
+
     | argument | default | meaning |
     |---|---|---|
+    | config | None | env preset: a shipped name ("default", "hard", "free") or a YAML path |
     | action_mode | "master" | one of "master", "object", "projected", "free" |
     | task | "default" | task preset name ("default", "hard") |
-    | frame_skip | 20 | physics steps per control step |
+    | frame_skip | 20 | physics steps (1 ms each) per control step; ``render_fps`` = 1 / dt |
     | max_joint_speed | 1.0 | joint rate at action 1 [rad/s] |
     | max_object_speed | 0.15 | object speed at action 1, "object" mode [m/s] |
     | max_object_angular_speed | 0.5 | object angular speed at action 1, "object" mode [rad/s] |
-    | closure_gain | 10.0 | grasp-error feedback gain k [1/s] |
+    | closure_gain | 10.0 | grasp-error feedback gain k [1/s], at most 1 / dt |
     | action_smoothing | 0.0 | low-pass coefficient b of the action, in [0, 1); 0 = off |
-    | pos_weight | 5.0 | weight of the position error term |
-    | rot_weight | 1.0 | weight of the orientation error term |
+    | pos_weight | 5.0 | weight of the position error term [per m] |
+    | rot_weight | 1.0 | weight of the orientation error term [per rad] |
     | success_weight | 10.0 | success bonus |
     | action_rate_weight | 0.05 | weight of the action-rate term |
     | joint_jerk_weight | 2e-08 | weight of the joint-jerk term [per (rad/s^3)^2] |
-    | internal_force_weight | 0.01 | weight of the internal-force term |
+    | internal_force_weight | 0.01 | weight of the internal-force term [per N] |
     | drop_weight | 50.0 | penalty when a grasp breaks |
     | success_pos_tol | 0.01 | success position tolerance [m] |
     | success_rot_tol_deg | 5.0 | success orientation tolerance [deg] |
     | terminate_on_success | True | end the episode on success |
+    | terminate_on_grasp_break | True | end the episode when a grasp breaks (off: carry on with the other hand) |
     | grip_force_limit | 30.0 | grasp force that breaks a hand's grasp [N] |
     | grip_torque_limit | 3.0 | grasp torque that breaks a hand's grasp [N m] |
-    | object_mass_range | (0.3, 0.5) | payload mass range [kg] |
-    | com_offset_range | 0.02 | payload centre-of-mass offset half range [m] |
-    | max_episode_steps | 250 | used for the elapsed-time observation |
-    | config | None | path of a YAML preset whose keys are these arguments |
+    | object_mass_range | (0.3, 0.5) | payload mass range [kg], within the supported [0.01, 1.0] |
+    | com_offset_range | 0.02 | payload centre-of-mass offset half range [m], at most 0.04 |
+    | max_episode_steps | None | horizon of the elapsed-time observation [steps]: None takes ``gymnasium.make``'s TimeLimit (``make(..., max_episode_steps=N)``), else 250; give it only for a raw env |
     | render_mode | None | "human", "rgb_array" or "depth_array" |
-    | width | 480 | render width [px] |
-    | height | 480 | render height [px] |
-    | camera_name | "front" | render camera |
+    | width | 480 | render width [px], 1 to 8192 |
+    | height | 480 | render height [px], 1 to 8192 |
+    | camera_name | None | render camera by name ("front" when neither it nor camera_id is given); unknown names are refused with the list |
+    | camera_id | None | render camera by index (-1: the free camera) |
 
     ## Version History
     * v0: initial release (MuJoCo >= 3.2, Gymnasium >= 1.0).
     """
 
-    metadata = {
+    metadata = {  # render_fps is set per instance from dt (it depends on frame_skip)
         "render_modes": ["human", "rgb_array", "depth_array"],
-        "render_fps": 50,
         "mujoco_version": mujoco.__version__,
     }
 
     def __init__(
         self,
-        action_mode: str = "master",
-        task: str = "default",
-        frame_skip: int = 20,
-        max_joint_speed: float = 1.0,
-        max_object_speed: float = 0.15,
-        max_object_angular_speed: float = 0.5,
-        closure_gain: float = 10.0,
-        action_smoothing: float = 0.0,
-        pos_weight: float = 5.0,
-        rot_weight: float = 1.0,
-        success_weight: float = 10.0,
-        action_rate_weight: float = 0.05,
-        joint_jerk_weight: float = 2e-8,
-        internal_force_weight: float = 0.01,
-        drop_weight: float = 50.0,
-        success_pos_tol: float = 0.01,
-        success_rot_tol_deg: float = 5.0,
-        terminate_on_success: bool = True,
-        grip_force_limit: float = 30.0,
-        grip_torque_limit: float = 3.0,
-        object_mass_range: tuple[float, float] = (0.3, 0.5),
-        com_offset_range: float = 0.02,
-        max_episode_steps: int = 250,
         config: str | Path | None = None,
+        *,
         render_mode: str | None = None,
         width: int = 480,
         height: int = 480,
-        camera_name: str = "front",
+        camera_name: str | None = None,
+        camera_id: int | None = None,
+        **params: Any,
     ):
-        kwargs = dict(locals())
-        for key in ("self", "__class__", "config"):
-            kwargs.pop(key, None)
-        if config is not None:
-            kwargs.update(load_env_config(config, allowed=set(kwargs)))
-        self._kwargs = kwargs
-        self._validate(kwargs)
-        for key, value in kwargs.items():
-            if key not in ("render_mode", "width", "height", "camera_name", "frame_skip"):
-                setattr(self, key, value)
-        self.object_mass_range = tuple(float(v) for v in self.object_mass_range)
-        self._task = dict(TASK_PRESETS[self.task])
-        self._table = pose_table(self.task)
-        self._n_act = 6 if self.action_mode in ("master", "object") else 12
-        self._obs_low, self._obs_high = _observation_bounds(self._n_act)
+        self.params = EnvParams.build(config, **params)
+        self._p = self.params  # the hot path reads the frozen params through one attribute
+        validate_render(render_mode, width, height, camera_name, camera_id)
+        if camera_name is None and camera_id is None:
+            camera_name = "front"
+        self._task = dict(TASK_PRESETS[self.params.task])
+        self._table = pose_table(self.params.task)
+        self._n_act = 6 if self.params.action_mode in ("master", "object") else 12
+        self._obs_low, self._obs_high = obs_bounds(self._n_act)
         observation_space = spaces.Box(self._obs_low, self._obs_high, dtype=np.float32)
         MujocoEnv.__init__(
             self,
             str(M.SCENE_PATH),
-            kwargs["frame_skip"],
+            self.params.frame_skip,
             observation_space=observation_space,
-            render_mode=kwargs["render_mode"],
-            width=kwargs["width"],
-            height=kwargs["height"],
-            camera_name=kwargs["camera_name"],
+            render_mode=render_mode,
+            width=width,
+            height=height,
+            camera_name=camera_name,
+            camera_id=camera_id,
         )
+        self._check_camera(camera_name, camera_id)
+        self.metadata = {**type(self).metadata, "render_fps": int(np.round(1.0 / self.dt))}
         self.action_space = spaces.Box(-1.0, 1.0, shape=(self._n_act,), dtype=np.float32)
+        default_horizon = _DEFAULT_HORIZON if self.params.max_episode_steps is None else self.params.max_episode_steps
+        self._horizon = default_horizon
         self._setup_indices()
 
+    def _check_camera(self, camera_name: str | None, camera_id: int | None) -> None:
+        cameras = [self.model.camera(i).name for i in range(self.model.ncam)]
+        if camera_name is not None and camera_name not in cameras:
+            raise InvalidInput(f"camera_name={camera_name!r} is not a camera of the scene; cameras: {cameras}")
+        if camera_id is not None and not -1 <= camera_id < len(cameras):
+            raise InvalidInput(
+                f"camera_id={camera_id!r} is invalid: expected -1 (the free camera) to {len(cameras) - 1} "
+                f"(cameras: {cameras})"
+            )
+
+    def render(self):
+        """The frame for ``render_mode`` ("rgb_array": (height, width, 3) uint8; "depth_array":
+        (height, width) float32; "human": shows the window)."""
+        if self.render_mode is None:
+            raise InvalidInput(
+                "render() needs a render mode: make the env with render_mode='rgb_array', 'depth_array' or 'human'"
+            )
+        return super().render()
+
+    @property
+    def max_episode_steps(self) -> int:
+        """Horizon of the elapsed-time observation [steps]: ``gymnasium.make``'s TimeLimit when
+        made through it, else the ``max_episode_steps`` argument (default 250)."""
+        return self._horizon
+
+    def _set_horizon(self, steps: int) -> None:
+        """Called by :func:`sync_horizon` with the TimeLimit's length."""
+        given = self.params.max_episode_steps
+        if given is not None and given != steps:
+            raise InvalidInput(
+                f"max_episode_steps={given} (env argument) disagrees with the TimeLimit's {steps}; "
+                "give it once, to gymnasium.make(..., max_episode_steps=N)"
+            )
+        self._horizon = int(steps)
+
     # ------------------------------------------------------------------ construction helpers
-    @staticmethod
-    def _validate(kw: dict[str, Any]) -> None:
-        def need(cond: bool, key: str, expected: str):
-            if not cond:
-                raise InvalidInput(f"{key}={kw[key]!r} is invalid: expected {expected}")
-
-        need(kw["action_mode"] in ACTION_MODES, "action_mode", f"one of {ACTION_MODES}")
-        need(kw["task"] in TASK_PRESETS, "task", f"one of {tuple(TASK_PRESETS)}")
-        need(isinstance(kw["frame_skip"], int) and kw["frame_skip"] >= 1, "frame_skip", "an int >= 1")
-        for key in (
-            "max_joint_speed", "max_object_speed", "max_object_angular_speed",
-            "success_pos_tol", "success_rot_tol_deg", "grip_force_limit", "grip_torque_limit",
-        ):
-            need(_finite_number(kw[key]) and kw[key] > 0, key, "a finite number > 0")
-        for key in (
-            "closure_gain", "pos_weight", "rot_weight", "success_weight", "action_rate_weight",
-            "joint_jerk_weight", "internal_force_weight", "drop_weight", "com_offset_range",
-        ):
-            need(_finite_number(kw[key]) and kw[key] >= 0, key, "a finite number >= 0")
-        need(_finite_number(kw["action_smoothing"]) and 0 <= kw["action_smoothing"] < 1,
-             "action_smoothing", "a number in [0, 1)")
-        mr = kw["object_mass_range"]
-        need(
-            isinstance(mr, (tuple, list)) and len(mr) == 2 and all(_finite_number(v) for v in mr)
-            and 0 < mr[0] <= mr[1],
-            "object_mass_range", "(low, high) with 0 < low <= high [kg]",
-        )
-        need(isinstance(kw["max_episode_steps"], int) and kw["max_episode_steps"] >= 1,
-             "max_episode_steps", "an int >= 1")
-        need(isinstance(kw["terminate_on_success"], bool), "terminate_on_success", "a bool")
-        need(kw["render_mode"] in (None, "human", "rgb_array", "depth_array"), "render_mode",
-             "None, 'human', 'rgb_array' or 'depth_array'")
-
     def _setup_indices(self) -> None:
         m = self.model
         name2id = lambda kind, name: mujoco.mj_name2id(m, kind, name)  # noqa: E731
@@ -304,15 +317,13 @@ class DualArmCarryEnv(MujocoEnv):
         # Jacobians at q_ref (world, rows (v, w)): [0] left tool, [1] right tool, [2] the left
         # chain at the right tool point (G(r) J_l); see _ref_kinematics.
         self._jac = np.zeros((3, 6, m.nv))
-        self._need_gj = self.action_mode != "free"
-        self._mode_id = kernels.MODE_IDS[self.action_mode]
-        # kernels.joint_rates' parameters; entries 0-3 are refreshed from the attributes each step
-        self._prm = np.array([
-            self.max_joint_speed, self.max_object_speed, self.max_object_angular_speed,
-            self.closure_gain, 1.0 / self.dt, P.PINV_EPS, P.PINV_LAMBDA_MAX, _RESIDUAL_LINEAR,
-            _RESIDUAL_ANGULAR, P.PROJECTION_DAMPING,
-        ])
-        self._meas = np.zeros(kernels.MEAS_SIZE)
+        p = self._p
+        self._need_gj = p.action_mode != "free"
+        self._mode_id = kernels.MODE_IDS[p.action_mode]
+        self._prm = kernels.projection_parameters(
+            p.max_joint_speed, p.max_object_speed, p.max_object_angular_speed, p.closure_gain, self.dt
+        )
+        self._meas = np.zeros(MEAS_SIZE)
         self._m = self._meas.tolist()
         self._body_l = int(m.site_bodyid[self._site_l])
         self._obj_T_l = M.object_T_hand("left")
@@ -327,7 +338,7 @@ class DualArmCarryEnv(MujocoEnv):
         # Third difference of the joint history at the control rate, per newest ring slot i.
         coef = np.array([1.0, -3.0, 3.0, -1.0]) / self._dt_ctrl**3
         self._jerk_coef = np.array([[coef[(i - j) % 4] for j in range(4)] for i in range(4)])
-        self._success_rot_tol = math.radians(self.success_rot_tol_deg)
+        self._success_rot_tol = math.radians(p.success_rot_tol_deg)
         self._obs_low64 = self._obs_low.astype(np.float64)
         self._obs_high64 = self._obs_high.astype(np.float64)
         self._obs_buf = np.zeros(self._obs_low.shape)
@@ -343,13 +354,23 @@ class DualArmCarryEnv(MujocoEnv):
         self._rel0_R = np.eye(3)
         self._rel0_p = np.zeros(3)
         self._warn0 = 0
+        self._needs_reset = "call reset() before step()"
         self._bind_views()
 
     # Attributes that are views into MuJoCo's buffers (or into self._jac): pickling would turn
     # them into copies, so they are dropped from the state and bound again on unpickling.
     _VIEWS = (
-        "_qpos", "_qvel", "_ctrl", "_warn_n", "_ref_qpos", "_ref_poses", "_poses",
-        "_J_l", "_J_r", "_GJ_l", "_jac_rows",
+        "_qpos",
+        "_qvel",
+        "_ctrl",
+        "_warn_n",
+        "_ref_qpos",
+        "_ref_poses",
+        "_poses",
+        "_J_l",
+        "_J_r",
+        "_GJ_l",
+        "_jac_rows",
     )
 
     def _bind_views(self) -> None:
@@ -359,10 +380,13 @@ class DualArmCarryEnv(MujocoEnv):
         self._ref_qpos = ref.qpos[:12]
         sl, sr = self._site_l, self._site_r
         # (p_l, R_l, p_r, R_r) of the tool sites, views: at q_ref (scratch data) and measured
-        self._ref_poses = (ref.site_xpos[sl], ref.site_xmat[sl].reshape(3, 3),
-                           ref.site_xpos[sr], ref.site_xmat[sr].reshape(3, 3))
-        self._poses = (d.site_xpos[sl], d.site_xmat[sl].reshape(3, 3),
-                       d.site_xpos[sr], d.site_xmat[sr].reshape(3, 3))
+        self._ref_poses = (
+            ref.site_xpos[sl],
+            ref.site_xmat[sl].reshape(3, 3),
+            ref.site_xpos[sr],
+            ref.site_xmat[sr].reshape(3, 3),
+        )
+        self._poses = (d.site_xpos[sl], d.site_xmat[sl].reshape(3, 3), d.site_xpos[sr], d.site_xmat[sr].reshape(3, 3))
         self._J_l, self._J_r, self._GJ_l = jac[0, :, :6], jac[1, :, 6:12], jac[2, :, :6]
         self._jac_rows = tuple((jac[k, :3], jac[k, 3:]) for k in range(3))
 
@@ -403,17 +427,67 @@ class DualArmCarryEnv(MujocoEnv):
         """
         self._ref_kinematics()
         p_l, R_l, p_r, R_r = self._ref_poses
-        prm = self._prm
-        prm[0], prm[1], prm[2], prm[3] = (
-            self.max_joint_speed, self.max_object_speed, self.max_object_angular_speed,
-            self.closure_gain,
-        )
         qd = np.empty(12)
         scale, cond_l, cond_r = kernels.joint_rates(
-            self._mode_id, action, self._J_l, self._J_r, self._GJ_l, p_l, R_l, p_r, R_r,
-            self._l_R_r, self._l_p_r, self._l_p_obj, self._q_ref, self._q_lo, self._q_hi, prm, qd,
+            self._mode_id,
+            action,
+            self._J_l,
+            self._J_r,
+            self._GJ_l,
+            p_l,
+            R_l,
+            p_r,
+            R_r,
+            self._l_R_r,
+            self._l_p_r,
+            self._l_p_obj,
+            self._q_ref,
+            self._q_lo,
+            self._q_hi,
+            self._prm,
+            qd,
         )
         return qd, scale, cond_l, cond_r
+
+    def projection_inputs(self, action, q_ref=None) -> P.ProjectionInputs:
+        """What this step's projection reads, as a :class:`~dualarm_env.projection.ProjectionInputs`
+        (copies): at the current joint reference, or at ``q_ref`` (12,) [rad] if given.
+
+        ``projection.joint_rates(inputs)`` is the numpy reference of what ``step`` computes
+        (compiled) from the same inputs, ``kernels.project(inputs)``.
+        """
+        a = self._check_action(action)
+        q = self._q_ref.copy() if q_ref is None else vector("q_ref", q_ref, 12)
+        saved = self._q_ref
+        self._q_ref = q
+        try:
+            self._ref_kinematics()
+        finally:
+            self._q_ref = saved
+        p_l, R_l, p_r, R_r = (x.copy() for x in self._ref_poses)
+        p = self._p
+        return P.ProjectionInputs(
+            mode=p.action_mode,
+            action=a,
+            q_ref=q,
+            q_lo=self._q_lo.copy(),
+            q_hi=self._q_hi.copy(),
+            J_l=self._J_l.copy(),
+            J_r=self._J_r.copy(),
+            GJ_l=self._GJ_l.copy(),
+            p_l=p_l,
+            R_l=R_l,
+            p_r=p_r,
+            R_r=R_r,
+            l_R_r=self._l_R_r.copy(),
+            l_p_r=self._l_p_r.copy(),
+            l_p_obj=self._l_p_obj.copy(),
+            dt=self.dt,
+            max_joint_speed=p.max_joint_speed,
+            max_object_speed=p.max_object_speed,
+            max_object_angular_speed=p.max_object_angular_speed,
+            closure_gain=p.closure_gain,
+        )
 
     # ------------------------------------------------------------------ measurements
     def _hand_poses(self):
@@ -431,7 +505,7 @@ class DualArmCarryEnv(MujocoEnv):
         """Hands' relative pose against its value at reset: (position [m], rotation [rad])."""
         T = self._relative_hand_pose()
         dp = float(np.linalg.norm(T[:3, 3] - self._rel0[:3, 3]))
-        dr = K.rotation_angle(self._rel0[:3, :3].T @ T[:3, :3])
+        dr = float(K.rotation_angle(self._rel0[:3, :3].T @ T[:3, :3]))
         return dp, dr
 
     def grasp_wrenches(self) -> np.ndarray:
@@ -472,14 +546,15 @@ class DualArmCarryEnv(MujocoEnv):
 
     # ------------------------------------------------------------------ the step pipeline
     def _check_action(self, action) -> np.ndarray:
+        if getattr(action, "dtype", None) is not None and action.dtype.kind == "c":
+            raise InvalidInput(f"action must be real, got the complex array {action!r}")
         try:
             a = np.asarray(action, dtype=np.float64)
         except (TypeError, ValueError) as exc:
             raise InvalidInput(f"action must be numeric, got {action!r}") from exc
         if a.shape != (self._n_act,):
             raise InvalidInput(
-                f"action must have shape ({self._n_act},) for action_mode={self.action_mode!r}, "
-                f"got shape {a.shape}"
+                f"action must have shape ({self._n_act},) for action_mode={self._p.action_mode!r}, got shape {a.shape}"
             )
         out = np.empty(self._n_act)  # a new array: never the caller's
         if not kernels.clip_action(a, out):
@@ -488,13 +563,13 @@ class DualArmCarryEnv(MujocoEnv):
         return out
 
     def step(self, action):
+        if self._needs_reset:
+            raise ResetNeeded(self._needs_reset)
         a = self._check_action(action)
-        b = self.action_smoothing
+        b = self._p.action_smoothing
         c = a if b == 0 else b * self._command + (1.0 - b) * a  # the low-pass, when on
         qd, scale, cond_l, cond_r = self._joint_rates(c)
-        kernels.advance_reference(
-            self._q_ref, qd, self._dt_ctrl, self._ff, self._ctrl_lo, self._ctrl_hi, self._ctrl
-        )
+        kernels.advance_reference(self._q_ref, qd, self._dt_ctrl, self._ff, self._ctrl_lo, self._ctrl_hi, self._ctrl)
         mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
         self._elapsed += 1
         obs, finite, n_warn = self._observe(c, a)
@@ -502,14 +577,21 @@ class DualArmCarryEnv(MujocoEnv):
         broke = self._check_grip()  # on a break, obs and info keep the wrench that broke it
         reward, info = self._get_rew(broke)
         info.update(
-            scale=scale, cond_left=cond_l, cond_right=cond_r,
-            grasp_broken=not self._both_ok, physics_error=physics_error,
+            scale=scale,
+            cond_left=cond_l,
+            cond_right=cond_r,
+            grasp_broken=not self._both_ok,
+            physics_error=physics_error,
         )
         self._prev_action = a
         self._command = c
         if self.render_mode == "human":
             self.render()
-        terminated = broke or (info["is_success"] and self.terminate_on_success)
+        terminated = (broke and self._p.terminate_on_grasp_break) or (
+            info["is_success"] and self._p.terminate_on_success
+        )
+        if terminated or physics_error is not None:
+            self._needs_reset = "the episode has ended (terminated or physics error): call reset() before step()"
         return obs, reward, terminated, physics_error is not None, info
 
     def _step_mujoco_simulation(self, ctrl, n_frames):
@@ -520,14 +602,16 @@ class DualArmCarryEnv(MujocoEnv):
 
     def _physics_error(self, finite: bool, n_warn: int) -> str | None:
         if n_warn > self._warn0:
-            counts = self._warn_n
-            names = [mujoco.mjtWarning(i).name for i in range(len(counts)) if counts[i] > 0]
             self._warn0 = n_warn
-            return "MuJoCo warning: " + ", ".join(names)
+            return self._warning_names()
         return None if finite else "non-finite state"
 
+    def _warning_names(self) -> str:
+        counts = self.data.warning.number
+        return "MuJoCo warning: " + ", ".join(mujoco.mjtWarning(i).name for i in range(len(counts)) if counts[i] > 0)
+
     def _observe(self, command: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, bool, int]:
-        """Measure once (``self._meas``, layout in :data:`dualarm_env.kernels.MEAS_SIZE`), push
+        """Measure once (``self._meas``, named ``MEAS_*`` in :mod:`dualarm_env.layout`), push
         the joint angles into the jerk history, build the observation. Returns ``(obs, state is
         finite, MuJoCo's total warning count)``."""
         if self._both_ok:
@@ -538,20 +622,43 @@ class DualArmCarryEnv(MujocoEnv):
         obs = np.empty(self._obs_buf.shape, np.float32)
         self._hist_i = slot = (self._hist_i + 1) & 3
         finite, n_warn = kernels.observe(
-            f, p_l, R_l, p_r, R_r, self._rel0_R, self._rel0_p, self._both_ok, self._qpos,
-            self._qvel, self._obj_qpos, self._goal_pos, self._goal_quat,
-            min(self._elapsed / self.max_episode_steps, 1.0), command, action, self._prev_action,
-            self._q_hist, slot, self._jerk_coef, self._warn_n,
-            self._obs_low64, self._obs_high64, self._obs_buf, obs, self._meas,
+            f,
+            p_l,
+            R_l,
+            p_r,
+            R_r,
+            self._rel0_R,
+            self._rel0_p,
+            self._both_ok,
+            self._qpos,
+            self._qvel,
+            self._obj_qpos,
+            self._goal_pos,
+            self._goal_quat,
+            min(self._elapsed / self._horizon, 1.0),
+            command,
+            action,
+            self._prev_action,
+            self._q_hist,
+            slot,
+            self._jerk_coef,
+            self._warn_n,
+            self._obs_low64,
+            self._obs_high64,
+            self._obs_buf,
+            obs,
+            self._meas,
         )
         self._m = self._meas.tolist()
         return obs, finite, n_warn
 
     def _check_grip(self) -> bool:
         broke = False
-        m = self._m
+        m, p = self._m, self._p
         for k, eq in enumerate((self._eq_l, self._eq_r)):
-            if self._grasp_ok[k] and (m[6 + k] > self.grip_force_limit or m[8 + k] > self.grip_torque_limit):
+            if self._grasp_ok[k] and (
+                m[MEAS_FORCE_L + k] > p.grip_force_limit or m[MEAS_TORQUE_L + k] > p.grip_torque_limit
+            ):
                 self._grasp_ok[k] = False
                 self.data.eq_active[eq] = 0
                 broke = True
@@ -559,25 +666,33 @@ class DualArmCarryEnv(MujocoEnv):
         return broke
 
     def _get_rew(self, broke: bool):
-        m = self._m
-        pos_err, rot_err, f_int = m[13], m[14], m[10]
-        success = pos_err < self.success_pos_tol and rot_err < self._success_rot_tol and self._both_ok
+        m, p = self._m, self._p
+        pos_err, rot_err, f_int = m[MEAS_POS_ERR], m[MEAS_ROT_ERR], m[MEAS_F_INT]
+        success = pos_err < p.success_pos_tol and rot_err < self._success_rot_tol and self._both_ok
         # mean squared jerk of the 12 joints (third differences need 3 steps of history)
-        jerk_term = -self.joint_jerk_weight * m[15] / 12.0 if self._elapsed >= 3 else 0.0
-        r_pos = -self.pos_weight * pos_err
-        r_rot = -self.rot_weight * rot_err
-        r_success = self.success_weight if success else 0.0
-        r_rate = -self.action_rate_weight * m[16]
-        r_force = -self.internal_force_weight * abs(f_int)
-        r_drop = -self.drop_weight if broke else 0.0
+        jerk_term = -p.joint_jerk_weight * m[MEAS_JERK_SQ] / 12.0 if self._elapsed >= 3 else 0.0
+        r_pos = -p.pos_weight * pos_err
+        r_rot = -p.rot_weight * rot_err
+        r_success = p.success_weight if success else 0.0
+        r_rate = -p.action_rate_weight * m[MEAS_ACTION_RATE]
+        r_force = -p.internal_force_weight * abs(f_int)
+        r_drop = -p.drop_weight if broke else 0.0
         reward = r_pos + r_rot + r_success + r_rate + jerk_term + r_force + r_drop
         info = {
-            "reward_pos": r_pos, "reward_rot": r_rot, "reward_success": r_success,
-            "reward_action_rate": r_rate, "reward_joint_jerk": jerk_term,
-            "reward_internal_force": r_force, "reward_drop": r_drop,
-            "is_success": success, "pos_error": pos_err, "rot_error": rot_err,
-            "grasp_error_pos": m[11], "grasp_error_rot": m[12], "internal_force": f_int,
-            "grasp_force": (m[6], m[7]),
+            "reward_pos": r_pos,
+            "reward_rot": r_rot,
+            "reward_success": r_success,
+            "reward_action_rate": r_rate,
+            "reward_joint_jerk": jerk_term,
+            "reward_internal_force": r_force,
+            "reward_drop": r_drop,
+            "is_success": success,
+            "pos_error": pos_err,
+            "rot_error": rot_err,
+            "grasp_error_pos": m[MEAS_GRASP_POS],
+            "grasp_error_rot": m[MEAS_GRASP_ROT],
+            "internal_force": f_int,
+            "grasp_force": (m[MEAS_FORCE_L], m[MEAS_FORCE_R]),
         }
         return reward, info
 
@@ -593,17 +708,17 @@ class DualArmCarryEnv(MujocoEnv):
         # payload
         mass = opts.get("object_mass")
         if mass is None:
-            mass = rng.uniform(*self.object_mass_range)
+            mass = rng.uniform(*self._p.object_mass_range)
         com = opts.get("com_offset")
         if com is None:
-            com = rng.uniform(-self.com_offset_range, self.com_offset_range, 3)
-        self._set_payload(_positive("object_mass", mass), _vector("com_offset", com, 3))
+            com = rng.uniform(-self._p.com_offset_range, self._p.com_offset_range, 3)
+        self._set_payload(payload_mass(mass), com_offset(com))
         # start and goal
         start = opts.get("start_pose")
         goal = opts.get("goal_pose")
         q_start = T_start = None
         if start is not None:
-            T_start = _pose_from_7("start_pose", start)
+            T_start = pose_from_7("start_pose", start)
             q_start, ok = hold(T_start)
             if not ok:
                 raise InvalidInput(
@@ -611,7 +726,12 @@ class DualArmCarryEnv(MujocoEnv):
                     "home pose within the joint limits and away from singularities)"
                 )
         if goal is not None:
-            T_goal = _pose_from_7("goal_pose", goal)
+            T_goal = pose_from_7("goal_pose", goal)
+            if not hold(T_goal)[1]:
+                raise InvalidInput(
+                    f"goal_pose {np.asarray(goal).tolist()} cannot be held by both arms (IK from the "
+                    "home pose within the joint limits and away from singularities)"
+                )
         if start is None or goal is None:
             T_s, q_s, T_g = self._sample_task(rng, T_start, q_start)
             T_start, q_start = T_s, q_s
@@ -619,14 +739,14 @@ class DualArmCarryEnv(MujocoEnv):
                 T_goal = T_g
         d.qpos[:12] = q_start
         d.qpos[self._obj_qpos : self._obj_qpos + 3] = T_start[:3, 3]
-        d.qpos[self._obj_qpos + 3 : self._obj_qpos + 7] = _mat2quat(T_start[:3, :3])
+        d.qpos[self._obj_qpos + 3 : self._obj_qpos + 7] = mat2quat(T_start[:3, :3])
         d.qvel[:] = 0
         d.ctrl[:12] = q_start
         self._goal_pos = T_goal[:3, 3].copy()
         self._goal_R = T_goal[:3, :3].copy()
-        self._goal_quat = _mat2quat(self._goal_R)
-        self._obs_buf[31:34] = self._goal_pos
-        self._obs_buf[34:38] = self._goal_quat
+        self._goal_quat = mat2quat(self._goal_R)
+        self._obs_buf[OBS["goal_pos"]] = self._goal_pos
+        self._obs_buf[OBS["goal_quat"]] = self._goal_quat
         d.mocap_pos[self._goal_mocap] = self._goal_pos
         d.mocap_quat[self._goal_mocap] = self._goal_quat
         # Let the arms settle under the payload (0.1 s, servos holding q_start) so an episode
@@ -637,7 +757,10 @@ class DualArmCarryEnv(MujocoEnv):
         self._rel0 = self._relative_hand_pose()
         self._rel0_R = self._rel0[:3, :3].copy()
         self._rel0_p = self._rel0[:3, 3].copy()
-        self._warn0 = int(d.warning.number.sum())
+        # Warnings while settling (the counters were cleared by the keyframe reset) stay counted:
+        # reset's info and the first step report them as a physics error.
+        self._warn0 = 0
+        self._needs_reset = ""
         self._prev_action = np.zeros(self._n_act)
         self._q_hist[:] = d.qpos[:12]
         self._hist_i = 0
@@ -647,6 +770,8 @@ class DualArmCarryEnv(MujocoEnv):
         return obs
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if options is not None and not isinstance(options, dict):
+            raise InvalidInput(f"reset options must be a dict (or None), got {type(options).__name__}: {options!r}")
         if options is not None:
             unknown = set(options) - {"start_pose", "goal_pose", "object_mass", "com_offset"}
             if unknown:
@@ -659,8 +784,14 @@ class DualArmCarryEnv(MujocoEnv):
             obs, info = super().reset(seed=seed, options=options)
         finally:
             self._reset_options = None
-        info = dict(info, pos_error=self._m[13], rot_error=self._m[14],
-                    object_mass=float(self.model.body_mass[self._obj_body]))
+        n_warn = int(self.data.warning.number.sum())
+        info = dict(
+            info,
+            pos_error=self._m[MEAS_POS_ERR],
+            rot_error=self._m[MEAS_ROT_ERR],
+            object_mass=float(self.model.body_mass[self._obj_body]),
+            physics_error=self._warning_names() if n_warn else None,
+        )
         return obs, info
 
     def _set_payload(self, mass: float, com: np.ndarray) -> None:
@@ -674,58 +805,50 @@ class DualArmCarryEnv(MujocoEnv):
         poses, qs = self._table
         if T_start is None:
             i = int(rng.integers(len(poses)))
-            T_start, q_start = _pose_from_7("start", poses[i]), qs[i].copy()
+            T_start, q_start = pose_from_7("start", poses[i]), qs[i].copy()
         for _ in range(_MAX_GOAL_DRAWS):
             j = int(rng.integers(len(poses)))
             if np.linalg.norm(poses[j, :3] - T_start[:3, 3]) >= self._task["min_goal_distance"]:
                 break
-        return T_start, q_start, _pose_from_7("goal", poses[j])
+        return T_start, q_start, pose_from_7("goal", poses[j])
 
 
-def _observation_bounds(n_act: int) -> tuple[np.ndarray, np.ndarray]:
-    """float32 (low, high) of the observation table in the class docstring."""
-    two_pi = 2 * math.pi
-    spans = [
-        (12, -two_pi, two_pi), (12, -50.0, 50.0), (3, -5.0, 5.0), (4, -1.0, 1.0), (3, -5.0, 5.0),
-        (4, -1.0, 1.0), (3, -10.0, 10.0), (3, -math.pi, math.pi), (4, 0.0, 1e4), (1, -1e4, 1e4),
-        (1, 0.0, 10.0), (1, 0.0, math.pi), (1, 0.0, 1.0), (n_act, -1.0, 1.0),
-    ]
-    low = np.concatenate([np.full(n, lo) for n, lo, _ in spans]).astype(np.float32)
-    high = np.concatenate([np.full(n, hi) for n, _, hi in spans]).astype(np.float32)
-    return low, high
+class _ReadOnlyParam:
+    """``env.<name>`` reads ``env.params.<name>``; assigning raises: parameters are fixed at
+    construction, so no attribute can change without taking effect."""
+
+    def __init__(self, name: str):
+        self.name = name
+
+    def __get__(self, obj, objtype=None):
+        if obj is None:
+            return self
+        return getattr(obj.params, self.name)
+
+    def __set__(self, obj, value) -> None:
+        if self.name == "frame_skip" and value == obj.params.frame_skip:
+            return  # MujocoEnv.__init__ stores the value it was given
+        raise AttributeError(
+            f"{type(obj).__name__}.{self.name} is fixed at construction (env.params is a frozen EnvParams); "
+            f"make a new env with {self.name}={value!r}"
+        )
 
 
-def _finite_number(x) -> bool:
-    return isinstance(x, (int, float, np.floating, np.integer)) and not isinstance(x, bool) and math.isfinite(x)
+for _name in PARAM_NAMES:
+    if _name != "max_episode_steps":  # a property: the horizon in force
+        setattr(DualArmCarryEnv, _name, _ReadOnlyParam(_name))
 
 
-def _positive(name: str, x) -> float:
-    if not _finite_number(x) or x <= 0:
-        raise InvalidInput(f"{name} must be a finite number > 0, got {x!r}")
-    return float(x)
-
-
-def _vector(name: str, x, n: int) -> np.ndarray:
-    a = np.asarray(x, dtype=float)
-    if a.shape != (n,) or not np.isfinite(a).all():
-        raise InvalidInput(f"{name} must be {n} finite numbers, got {x!r}")
-    return a
-
-
-def _mat2quat(R) -> np.ndarray:
-    q = np.empty(4)
-    mujoco.mju_mat2Quat(q, np.ascontiguousarray(R).ravel())
-    return q
-
-
-def _pose_from_7(name: str, x) -> np.ndarray:
-    a = _vector(name, x, 7)
-    n = np.linalg.norm(a[3:])
-    if n < 1e-9:
-        raise InvalidInput(f"{name} quaternion (w, x, y, z) must be non-zero, got {a[3:]}")
-    T = np.eye(4)
-    T[:3, 3] = a[:3]
-    R = np.empty(9)
-    mujoco.mju_quat2Mat(R, a[3:] / n)
-    T[:3, :3] = R.reshape(3, 3)
-    return T
+def sync_horizon(env: gym.Env) -> gym.Env:
+    """``gymnasium.make`` hook, registered as an additional wrapper of ``DualArmCarry-v0``: gives
+    the env the length of its TimeLimit, so ``gymnasium.make(..., max_episode_steps=N)`` sets the
+    elapsed-time observation's horizon too. Returns ``env`` itself (no wrapper is added)."""
+    e = env
+    while isinstance(e, gym.Wrapper):
+        if isinstance(e, TimeLimit):
+            unwrapped = env.unwrapped
+            if isinstance(unwrapped, DualArmCarryEnv):
+                unwrapped._set_horizon(e._max_episode_steps)
+            break
+        e = e.env
+    return env

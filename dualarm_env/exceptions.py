@@ -7,12 +7,17 @@ package.
 
 from __future__ import annotations
 
+from gymnasium.error import ResetNeeded as _GymResetNeeded
+
 __all__ = [
     "DualArmError",
     "InvalidInput",
     "IKNotConverged",
     "TrajectoryFileError",
     "ConfigError",
+    "ModelLoadError",
+    "OutputError",
+    "ResetNeeded",
 ]
 
 
@@ -46,3 +51,15 @@ class TrajectoryFileError(DualArmError, ValueError):
 
 class ConfigError(DualArmError, ValueError):
     """A configuration key or value is invalid; the message names it and what is allowed."""
+
+
+class ModelLoadError(DualArmError, ValueError):
+    """A trained model, replay buffer or VecNormalize file is missing or cannot be loaded; the message names it."""
+
+
+class OutputError(DualArmError, OSError):
+    """An output folder or file cannot be written (a file in the way, no permission)."""
+
+
+class ResetNeeded(DualArmError, _GymResetNeeded):
+    """``step`` was called before ``reset`` or after the episode ended (Gymnasium's ``ResetNeeded``)."""

@@ -7,6 +7,9 @@ quantity computes (:mod:`dualarm_env.projection` for the projection; the env's p
 ``grasp_wrenches``, ``internal_force``, ``grasp_error`` for the measurements); the tests hold the
 two to 1e-9. Without numba these functions run as plain Python: correct, but slow.
 
+(Over 600 lines and two functions over 80 on purpose: compiled loops, fenced by the complete
+numpy reference in :mod:`dualarm_env.projection` and the tests that hold the two together.)
+
 Conventions: Jacobians are world frame, rows (v, w), linear rows at the tool point; rotation
 matrices are row-major 3x3; quaternions are (w, x, y, z), MuJoCo's order.
 """
@@ -16,6 +19,31 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+from . import projection as P
+from .layout import (
+    MEAS_ACTION_RATE,
+    MEAS_DP,
+    MEAS_DR,
+    MEAS_F_INT,
+    MEAS_FORCE_L,
+    MEAS_FORCE_R,
+    MEAS_GRASP_POS,
+    MEAS_GRASP_ROT,
+    MEAS_JERK_SQ,
+    MEAS_OBSERVED,
+    MEAS_POS_ERR,
+    MEAS_ROT_ERR,
+    MEAS_SIZE,
+    MEAS_TORQUE_L,
+    MEAS_TORQUE_R,
+    OBS_COMMAND,
+    OBS_ELAPSED,
+    OBS_MEAS,
+    OBS_OBJECT,
+    OBS_Q,
+    OBS_QD,
+)
 
 try:
     import numba
@@ -35,8 +63,11 @@ def _jit(f):
     except RuntimeError:  # no writable cache location: compile in every process instead
         return numba.njit(nogil=True)(f)
 
+
 __all__ = [
     "MODE_IDS",
+    "project",
+    "projection_parameters",
     "HAVE_NUMBA",
     "jacobi_svd",
     "joint_rates",
@@ -48,12 +79,66 @@ __all__ = [
 
 MODE_IDS = {"master": 0, "object": 1, "projected": 2, "free": 3}
 
-# Layout of the measurement vector written by :func:`observe`.
-MEAS_SIZE = 17
-# 0-2 dp, goal - object [m] | 3-5 dr, rotation vector object -> goal [rad] | 6, 7 force_l,
-# force_r [N] | 8, 9 torque_l, torque_r [N m] | 10 f_int [N] | 11 grasp pos err [m] |
-# 12 grasp rot err [rad] | 13 |dp| | 14 |dr| | 15 sum of squared joint jerks [rad^2/s^6] |
-# 16 |a - a_prev|^2
+# joint_rates' parameter vector ``prm``, by name (see projection_parameters).
+PRM_MAX_JOINT_SPEED = 0
+PRM_MAX_OBJECT_SPEED = 1
+PRM_MAX_OBJECT_ANGULAR_SPEED = 2
+PRM_CLOSURE_GAIN = 3
+PRM_INV_DT = 4
+PRM_PINV_EPS = 5
+PRM_PINV_LAMBDA_MAX = 6
+PRM_RESIDUAL_LINEAR = 7
+PRM_RESIDUAL_ANGULAR = 8
+PRM_PROJECTION_DAMPING = 9
+PRM_SIZE = 10
+
+
+def projection_parameters(
+    max_joint_speed: float, max_object_speed: float, max_object_angular_speed: float, closure_gain: float, dt: float
+) -> np.ndarray:
+    """The ``prm`` vector of :func:`joint_rates`; the constants are :mod:`dualarm_env.projection`'s."""
+    prm = np.empty(PRM_SIZE)
+    prm[PRM_MAX_JOINT_SPEED] = max_joint_speed
+    prm[PRM_MAX_OBJECT_SPEED] = max_object_speed
+    prm[PRM_MAX_OBJECT_ANGULAR_SPEED] = max_object_angular_speed
+    prm[PRM_CLOSURE_GAIN] = closure_gain
+    prm[PRM_INV_DT] = 1.0 / dt
+    prm[PRM_PINV_EPS] = P.PINV_EPS
+    prm[PRM_PINV_LAMBDA_MAX] = P.PINV_LAMBDA_MAX
+    prm[PRM_RESIDUAL_LINEAR] = P.RESIDUAL_LINEAR
+    prm[PRM_RESIDUAL_ANGULAR] = P.RESIDUAL_ANGULAR
+    prm[PRM_PROJECTION_DAMPING] = P.PROJECTION_DAMPING
+    return prm
+
+
+def project(inp: P.ProjectionInputs) -> tuple[np.ndarray, float, float, float]:
+    """:func:`joint_rates` on a :class:`~dualarm_env.projection.ProjectionInputs`:
+    ``(qd (12,) [rad/s], scale, cond_left, cond_right)``, what the env's step computes."""
+    prm = projection_parameters(
+        inp.max_joint_speed, inp.max_object_speed, inp.max_object_angular_speed, inp.closure_gain, inp.dt
+    )
+    qd = np.empty(12)
+    c = np.ascontiguousarray
+    scale, cond_l, cond_r = joint_rates(
+        MODE_IDS[inp.mode],
+        c(inp.action, dtype=float),
+        c(inp.J_l),
+        c(inp.J_r),
+        c(inp.GJ_l),
+        c(inp.p_l),
+        c(inp.R_l),
+        c(inp.p_r),
+        c(inp.R_r),
+        c(inp.l_R_r),
+        c(inp.l_p_r),
+        c(inp.l_p_obj),
+        c(inp.q_ref),
+        c(inp.q_lo),
+        c(inp.q_hi),
+        prm,
+        qd,
+    )
+    return qd, scale, cond_l, cond_r
 
 
 @_jit
@@ -71,7 +156,7 @@ def jacobi_svd(A, W, S, V):
             W[i, j] = A[i, j]
             V[i, j] = 1.0 if i == j else 0.0
     sweeps = 0
-    for sweeps in range(1, 41):
+    for sweeps in range(1, 41):  # noqa: B007 (returned: the sweeps used)
         worst = 0.0
         for p in range(n - 1):
             for q in range(p + 1, n):
@@ -227,24 +312,23 @@ def _cholesky_solve(M, b, out):
 
 
 @_jit
-def joint_rates(mode, a, J_l, J_r, GJ_l, p_l, R_l, p_r, R_r, l_R_r, l_p_r, l_p_obj,
-                q_ref, q_lo, q_hi, prm, qd):
+def joint_rates(mode, a, J_l, J_r, GJ_l, p_l, R_l, p_r, R_r, l_R_r, l_p_r, l_p_obj, q_ref, q_lo, q_hi, prm, qd):
     """Both arms' joint rates ``qd`` (12,) [rad/s] from the action ``a``: the projection.
 
     ``mode``: :data:`MODE_IDS`. ``J_l``, ``J_r``: (6, 6) tool Jacobians at ``q_ref``; ``GJ_l``:
     the left chain's Jacobian at the right tool point (``G(r) J_l``); ``p``/``R``: tool poses at
     ``q_ref``; ``l_R_r``, ``l_p_r``: the right grasp frame in the left one; ``l_p_obj``: the object
-    origin in the left grasp frame. ``prm``: (max_joint_speed, max_object_speed,
-    max_object_angular_speed, closure_gain, 1/dt, eps, lam_max, max residual linear, angular,
-    projection damping).
+    origin in the left grasp frame. ``prm``: :func:`projection_parameters` (named ``PRM_*``).
 
     Returns ``(scale, cond_left, cond_right)``. Same arithmetic as
     :func:`dualarm_env.projection.master_slave` / ``object_twist`` /
     ``project_joint_velocities``, then ``residual_scale`` (only when damping was applied) and
     ``feasible_scale``.
     """
-    v, v_obj, w_obj, gain, inv_dt = prm[0], prm[1], prm[2], prm[3], prm[4]
-    eps, lam_max, res_lin, res_ang, delta = prm[5], prm[6], prm[7], prm[8], prm[9]
+    v, v_obj, w_obj = prm[PRM_MAX_JOINT_SPEED], prm[PRM_MAX_OBJECT_SPEED], prm[PRM_MAX_OBJECT_ANGULAR_SPEED]
+    gain, inv_dt = prm[PRM_CLOSURE_GAIN], prm[PRM_INV_DT]
+    eps, lam_max, delta = prm[PRM_PINV_EPS], prm[PRM_PINV_LAMBDA_MAX], prm[PRM_PROJECTION_DAMPING]
+    res_lin, res_ang = prm[PRM_RESIDUAL_LINEAR], prm[PRM_RESIDUAL_ANGULAR]
     lo = np.empty(12)
     hi = np.empty(12)
     for i in range(12):
@@ -407,9 +491,34 @@ def _norm3(x, i):
 
 
 @_jit
-def observe(f, p_l, R_l, p_r, R_r, rel0_R, rel0_p, both_ok, qpos, qvel, obj, goal_pos, goal_quat,
-            frac, command, action, prev_action, q_hist, slot, jerk_coef, warnings, lo, hi, buf, obs,
-            meas):
+def observe(
+    f,
+    p_l,
+    R_l,
+    p_r,
+    R_r,
+    rel0_R,
+    rel0_p,
+    both_ok,
+    qpos,
+    qvel,
+    obj,
+    goal_pos,
+    goal_quat,
+    frac,
+    command,
+    action,
+    prev_action,
+    q_hist,
+    slot,
+    jerk_coef,
+    warnings,
+    lo,
+    hi,
+    buf,
+    obs,
+    meas,
+):
     """Measurements and the observation after a step.
 
     ``f`` (12,): the two welds' forces on the hands (MuJoCo's ``efc_force`` rows: force, torque
@@ -419,34 +528,34 @@ def observe(f, p_l, R_l, p_r, R_r, rel0_R, rel0_p, both_ok, qpos, qvel, obj, goa
     observed; ``action``, ``prev_action``: the agent's, for the action change. ``q_hist`` (4, 12): ring buffer of joint angles,
     this step's go into row ``slot``; ``jerk_coef[slot]`` weights its rows into the third
     difference over dt^3. ``warnings``: MuJoCo's warning counters. Writes ``meas``
-    (:data:`MEAS_SIZE`, see the layout above), the float64 observation ``buf`` (entries 31-37,
-    the goal, are left as they are) and ``obs`` = ``buf`` clipped to ``[lo, hi]`` as float32.
+    (:data:`~dualarm_env.layout.MEAS_SIZE` entries, named ``MEAS_*`` in :mod:`dualarm_env.layout`),
+    the float64 observation ``buf`` (its goal entries are left as they are) and ``obs`` = ``buf`` clipped to ``[lo, hi]`` as float32.
     Returns ``(qpos and qvel are finite, total warning count)``.
     """
     # goal error: position, and the rotation vector of goal * conj(q_obj) (mju_quat2Vel's wrap)
     aw, ax, ay, az = goal_quat[0], goal_quat[1], goal_quat[2], goal_quat[3]
     bw, bx, by, bz = qpos[obj + 3], qpos[obj + 4], qpos[obj + 5], qpos[obj + 6]
     for i in range(3):
-        meas[i] = goal_pos[i] - qpos[obj + i]
+        meas[MEAS_DP + i] = goal_pos[i] - qpos[obj + i]
     w = aw * bw + ax * bx + ay * by + az * bz
     x = -aw * bx + ax * bw - ay * bz + az * by
     y = -aw * by + ax * bz + ay * bw - az * bx
     z = -aw * bz - ax * by + ay * bx + az * bw
     s = math.sqrt(x * x + y * y + z * z)
     if s < 1e-15:
-        meas[3] = meas[4] = meas[5] = 0.0
+        meas[MEAS_DR] = meas[MEAS_DR + 1] = meas[MEAS_DR + 2] = 0.0
     else:
         angle = 2.0 * math.atan2(s, w)
         if angle > math.pi:
             angle -= 2.0 * math.pi
         k = angle / s
-        meas[3] = k * x
-        meas[4] = k * y
-        meas[5] = k * z
-    meas[6] = _norm3(f, 0)
-    meas[7] = _norm3(f, 6)
-    meas[8] = _norm3(f, 3)
-    meas[9] = _norm3(f, 9)
+        meas[MEAS_DR] = k * x
+        meas[MEAS_DR + 1] = k * y
+        meas[MEAS_DR + 2] = k * z
+    meas[MEAS_FORCE_L] = _norm3(f, 0)
+    meas[MEAS_FORCE_R] = _norm3(f, 6)
+    meas[MEAS_TORQUE_L] = _norm3(f, 3)
+    meas[MEAS_TORQUE_R] = _norm3(f, 9)
     # internal force 0.5 (w_r - w_l) . u / |u| with w = -f on the object, u from left to right
     u = np.empty(3)
     for i in range(3):
@@ -455,7 +564,7 @@ def observe(f, p_l, R_l, p_r, R_r, rel0_R, rel0_p, both_ok, qpos, qvel, obj, goa
     acc = 0.0
     for i in range(3):
         acc += (f[i] - f[6 + i]) * u[i]
-    meas[10] = 0.5 * acc / dist if dist > 0.0 else 0.0
+    meas[MEAS_F_INT] = 0.5 * acc / dist if dist > 0.0 else 0.0
     if both_ok:  # grasp error: R_l^T (p_r - p_l) and R_l^T R_r against their values at reset
         e = 0.0
         for j in range(3):
@@ -463,7 +572,7 @@ def observe(f, p_l, R_l, p_r, R_r, rel0_R, rel0_p, both_ok, qpos, qvel, obj, goa
             for i in range(3):
                 acc += R_l[i, j] * u[i]
             e += acc * acc
-        meas[11] = math.sqrt(e)
+        meas[MEAS_GRASP_POS] = math.sqrt(e)
         tr = 0.0  # trace(rel0_R^T R_l^T R_r)
         for i in range(3):
             for j in range(3):
@@ -471,30 +580,30 @@ def observe(f, p_l, R_l, p_r, R_r, rel0_R, rel0_p, both_ok, qpos, qvel, obj, goa
                 for k in range(3):
                     acc += R_l[k, i] * R_r[k, j]
                 tr += rel0_R[i, j] * acc
-        meas[12] = math.acos(min(1.0, max(-1.0, 0.5 * (tr - 1.0))))
+        meas[MEAS_GRASP_ROT] = math.acos(min(1.0, max(-1.0, 0.5 * (tr - 1.0))))
     else:
-        meas[11] = 0.0
-        meas[12] = 0.0
-    meas[13] = _norm3(meas, 0)
-    meas[14] = _norm3(meas, 3)
+        meas[MEAS_GRASP_POS] = 0.0
+        meas[MEAS_GRASP_ROT] = 0.0
+    meas[MEAS_POS_ERR] = _norm3(meas, MEAS_DP)
+    meas[MEAS_ROT_ERR] = _norm3(meas, MEAS_DR)
     # observation (the table in DualArmCarryEnv's docstring)
     finite = True
     for i in range(12):
-        buf[i] = qpos[i]
-        buf[12 + i] = qvel[i]
+        buf[OBS_Q + i] = qpos[i]
+        buf[OBS_QD + i] = qvel[i]
     for i in range(7):
-        buf[24 + i] = qpos[obj + i]
+        buf[OBS_OBJECT + i] = qpos[obj + i]
     for i in range(qpos.shape[0]):
         if not math.isfinite(qpos[i]):
             finite = False
     for i in range(qvel.shape[0]):
         if not math.isfinite(qvel[i]):
             finite = False
-    for i in range(13):
-        buf[38 + i] = meas[i]
-    buf[51] = frac
+    for i in range(MEAS_OBSERVED):
+        buf[OBS_MEAS + i] = meas[i]
+    buf[OBS_ELAPSED] = frac
     for i in range(command.shape[0]):
-        buf[52 + i] = command[i]
+        buf[OBS_COMMAND + i] = command[i]
     for i in range(buf.shape[0]):
         obs[i] = min(max(buf[i], lo[i]), hi[i])
     # smoothness: joint jerk by third differences of the history, and the action change
@@ -506,12 +615,12 @@ def observe(f, p_l, R_l, p_r, R_r, rel0_R, rel0_p, both_ok, qpos, qvel, obj, goa
         for j in range(4):
             acc += jerk_coef[slot, j] * q_hist[j, i]
         jsq += acc * acc
-    meas[15] = jsq
+    meas[MEAS_JERK_SQ] = jsq
     dsq = 0.0
     for i in range(action.shape[0]):
         d = action[i] - prev_action[i]
         dsq += d * d
-    meas[16] = dsq
+    meas[MEAS_ACTION_RATE] = dsq
     n_warn = 0
     for i in range(warnings.shape[0]):
         n_warn += warnings[i]

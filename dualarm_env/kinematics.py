@@ -25,7 +25,7 @@ Conventions
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -167,7 +167,7 @@ def make_arms(
 # Torso layout chosen by the workspace analysis (docs/workspace_analysis.py, README "Layout"):
 # shoulders 0.08 m either side of the sagittal plane at 0.40 m height, joint 1 pointing forward,
 # base x axis up.
-BASE_LAYOUT = dict(
+BASE_LAYOUT: dict[str, Any] = dict(
     shoulder_y=0.08, shoulder_z=0.40, base_z_axis=(1.0, 0.0, 0.0), base_x_axis=(0.0, 0.0, 1.0)
 )
 LEFT_ARM, RIGHT_ARM = make_arms(**BASE_LAYOUT)
@@ -326,7 +326,7 @@ def _dls(arm, targets, q, max_iter, pos_tol, rot_tol, damping):
     eye = np.eye(6)
     active = np.ones(len(q), bool)
     it = 0
-    for it in range(1, max_iter + 1):
+    for it in range(1, max_iter + 1):  # noqa: B007 (returned: the iterations used)
         frames = _frames(arm, q[active])
         dp, dr = pose_error(targets[active], frames[:, 6])
         err = np.concatenate([dp, dr], axis=-1)  # (n, 6)

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -51,7 +52,7 @@ SCENE_PATH = ASSETS_DIR / "scene.xml"
 # How the left hand holds the bar (chosen by docs/workspace_analysis.py): the tool axis x6 and
 # joint 6's axis z6 of the left hand, in the object frame (x forward, y right hand -> left hand,
 # z up). The right hand's grasp is the mirror image.
-GRASP = dict(x6=(1.0, 0.0, 0.0), z6=(0.0, 0.0, 1.0))  # "forward_z_up": tool points forward
+GRASP: dict[str, Any] = dict(x6=(1.0, 0.0, 0.0), z6=(0.0, 0.0, 1.0))  # "forward_z_up": tool points forward
 
 # Links: mass [kg] and capsule radius [m]; the inertia follows from the capsule's shape.
 LINK_MASSES = (0.60, 0.45, 0.55, 0.35, 0.40, 0.25)
@@ -70,7 +71,7 @@ ACTUATOR_GAINS = {
 # The carried bar: a box of half sizes [m] and mass [kg]; its grasp sites sit at the centres of
 # its two end faces (y = +-half_width), where the tool tips touch it. The grasp points lie straight
 # in front of the shoulders, so the bar is as long as the shoulders are apart.
-OBJECT = dict(half_size=(0.03, K.BASE_LAYOUT["shoulder_y"], 0.03), mass=0.4)
+OBJECT: dict[str, Any] = dict(half_size=(0.03, K.BASE_LAYOUT["shoulder_y"], 0.03), mass=0.4)
 HOME_OBJECT_POS = (0.38, 0.0, 0.32)  # [m] world position of the bar's centre in the home pose
 
 
@@ -243,7 +244,7 @@ def scene_xml() -> str:
     <camera name="front" pos="1.1 -0.6 0.8" xyaxes="0.48 0.88 0 -0.3 0.16 0.94"/>
     <body name="object" pos="{_fmt(obj_pos)}">
       <freejoint name="object"/>
-      <geom name="object" type="box" size="{_fmt(hs)}" mass="{OBJECT['mass']!r}" rgba="0.85 0.45 0.15 1"/>
+      <geom name="object" type="box" size="{_fmt(hs)}" mass="{OBJECT["mass"]!r}" rgba="0.85 0.45 0.15 1"/>
       <site name="object/left_grasp" pos="{_fmt(lT[:3, 3])}" quat="{_fmt(_mat_to_quat(lT[:3, :3]))}" size="0.006" group="3"/>
       <site name="object/right_grasp" pos="{_fmt(rT[:3, 3])}" quat="{_fmt(_mat_to_quat(rT[:3, :3]))}" size="0.006" group="3"/>
     </body>

@@ -1,8 +1,11 @@
 """Reproduction of the paper's kinematics results (sections 3-5), step by step.
 
+(Over 600 lines on purpose: the four steps read top to bottom in the paper's order, each with
+its figures and checks next to it; split apart, the reproduction would no longer read as one.)
+
 Paper: Z. Zhuang, X. Rao, L. Ge, Y. Yang, "Structure Design and Kinematic Analysis of Dual-arm
-Robot". Run as ``python -m dualarm_env.paper --out DIR [--quick]`` or call :func:`run`. Every step
-writes PNG plots and CSV data into ``DIR`` and returns a dict of measured numbers, each check
+Robot". Run as ``dualarm-paper [--out DIR] [--quick]`` (or ``python -m dualarm_env.paper``) or
+call :func:`run`. Every step writes PNG plots and CSV data into ``DIR`` and returns a dict of measured numbers, each check
 with its threshold and ``passed``; :func:`run` collects them into ``DIR/summary.json`` and a short
 report ``DIR/summary.md``. The command exits with status 1 if any check fails.
 
@@ -404,6 +407,44 @@ def _ee_figure(t, series: list[tuple[str, np.ndarray, str]], unit: str, title: s
     return fig
 
 
+def _step3_files(out: Path, times, qs, pre: dict, srv: dict, dh, joint_err, ee_err) -> list[Path]:
+    """Step 3's CSV data of both runs and Figures 9-11 (both runs on the same axes)."""
+    Q, QD, QDD = qs
+    p_dh, v_dh, a_dh = dh
+    # CSV data of both runs.
+    xyz = ("x", "y", "z")
+    pva = [f"{c}[m]" for c in xyz] + [f"v{c}[m/s]" for c in xyz] + [f"a{c}[m/s^2]" for c in xyz]
+    csv_pre = _write_csv(
+        out / "step3_prescribed.csv",
+        ["time[s]"] + [f"q{j + 1}[rad]" for j in range(6)] + [f"qd{j + 1}[rad/s]" for j in range(6)]
+        + [f"qdd{j + 1}[rad/s^2]" for j in range(6)] + pva + [f"dh_{c}" for c in pva],
+        np.column_stack([times, Q, QD, QDD, pre["pos"], pre["vel"], pre["acc"], p_dh, v_dh, a_dh]),
+    )  # fmt: skip
+    csv_srv = _write_csv(
+        out / "step3_servo.csv",
+        ["time[s]"] + [f"q{j + 1}[rad]" for j in range(6)] + [f"e{j + 1}[rad]" for j in range(6)]
+        + pva + ["ee_pos_error[m]"],
+        np.column_stack([times, srv["q"], joint_err, srv["pos"], srv["vel"], srv["acc"], ee_err]),
+    )  # fmt: skip
+
+    # Figures 9-11: both runs on the same axes.
+    runs = lambda key, rel=False: [  # noqa: E731
+        ("prescribed", pre[key] - (pre[key][0] if rel else 0), "-"),
+        ("servo", srv[key] - (srv[key][0] if rel else 0), "--"),
+    ]
+    note = "left/ee = D-H tool frame {6} origin (paper: centre of mass of the left arm grasp)"
+    pngs = [
+        _save(_ee_figure(times, runs("pos", rel=True), "displacement from start [m]",
+                         f"Fig. 9: end-effector displacement\n{note}", "|d|"), out / "fig9_ee_displacement.png"),
+        _save(_ee_figure(times, runs("vel"), "velocity [m/s]",
+                         f"Fig. 10: end-effector velocity\n{note}", "|v|"), out / "fig10_ee_velocity.png"),
+        _save(_ee_figure(times, runs("acc"), "acceleration [m/s^2]",
+                         f"Fig. 11: end-effector acceleration\n{note}", "|a|"), out / "fig11_ee_acceleration.png"),
+    ]  # fmt: skip
+
+    return [csv_pre, csv_srv, *pngs]
+
+
 def step3_multibody(out: Path, quick: bool = False) -> dict:
     """Drive the left arm of dualarm.xml from the guanjie files, prescribed and servo-tracked."""
     driver = AkimaJointDriver.from_files(guanjie_paths(out))
@@ -442,36 +483,7 @@ def step3_multibody(out: Path, quick: bool = False) -> dict:
     joint_err = srv["q"] - Q
     ee_err = np.linalg.norm(srv["pos"] - pre["pos"], axis=1)
 
-    # CSV data of both runs.
-    xyz = ("x", "y", "z")
-    pva = [f"{c}[m]" for c in xyz] + [f"v{c}[m/s]" for c in xyz] + [f"a{c}[m/s^2]" for c in xyz]
-    csv_pre = _write_csv(
-        out / "step3_prescribed.csv",
-        ["time[s]"] + [f"q{j + 1}[rad]" for j in range(6)] + [f"qd{j + 1}[rad/s]" for j in range(6)]
-        + [f"qdd{j + 1}[rad/s^2]" for j in range(6)] + pva + [f"dh_{c}" for c in pva],
-        np.column_stack([times, Q, QD, QDD, pre["pos"], pre["vel"], pre["acc"], p_dh, v_dh, a_dh]),
-    )  # fmt: skip
-    csv_srv = _write_csv(
-        out / "step3_servo.csv",
-        ["time[s]"] + [f"q{j + 1}[rad]" for j in range(6)] + [f"e{j + 1}[rad]" for j in range(6)]
-        + pva + ["ee_pos_error[m]"],
-        np.column_stack([times, srv["q"], joint_err, srv["pos"], srv["vel"], srv["acc"], ee_err]),
-    )  # fmt: skip
-
-    # Figures 9-11: both runs on the same axes.
-    runs = lambda key, rel=False: [  # noqa: E731
-        ("prescribed", pre[key] - (pre[key][0] if rel else 0), "-"),
-        ("servo", srv[key] - (srv[key][0] if rel else 0), "--"),
-    ]
-    note = "left/ee = D-H tool frame {6} origin (paper: centre of mass of the left arm grasp)"
-    pngs = [
-        _save(_ee_figure(times, runs("pos", rel=True), "displacement from start [m]",
-                         f"Fig. 9: end-effector displacement\n{note}", "|d|"), out / "fig9_ee_displacement.png"),
-        _save(_ee_figure(times, runs("vel"), "velocity [m/s]",
-                         f"Fig. 10: end-effector velocity\n{note}", "|v|"), out / "fig10_ee_velocity.png"),
-        _save(_ee_figure(times, runs("acc"), "acceleration [m/s^2]",
-                         f"Fig. 11: end-effector acceleration\n{note}", "|a|"), out / "fig11_ee_acceleration.png"),
-    ]  # fmt: skip
+    files = _step3_files(out, times, (Q, QD, QDD), pre, srv, (p_dh, v_dh, a_dh), joint_err, ee_err)
 
     warnings = pre["warnings"] + srv["warnings"]
     return _step_result(
@@ -486,7 +498,7 @@ def step3_multibody(out: Path, quick: bool = False) -> dict:
             "servo_ee_pos_error": _check(ee_err.max(), "servo_ee_pos_error", "m"),
             "mujoco_warnings": _check(warnings, "mujoco_warnings", "count"),
         },
-        [csv_pre, csv_srv, *pngs],
+        files,
         out,
         quick=bool(quick),
         n_steps=int(n_steps),
@@ -522,6 +534,40 @@ def _site_velocity(m, d, site: int) -> np.ndarray:
     return np.concatenate([vel[3:], vel[:3]])
 
 
+def _carry_figures(out: Path, t, R, obj_p, obj_v, l_p, l_v, r_p, r_v, acc) -> list[Path]:
+    """Step 4's displacement, velocity and acceleration figures, and the grasp figure."""
+    files = []
+    curves = {  # label, line style, (displacement, velocity, acceleration)
+        "object": ("-", (obj_p - obj_p[0], obj_v, acc["object"])),
+        "left hand": ("--", (l_p - l_p[0], l_v, acc["left"])),
+        "right hand": (":", (r_p - r_p[0], r_v, acc["right"])),
+    }
+    for idx, (fname, unit, title) in enumerate(
+        (
+            ("fig_carry_displacement.png", "displacement [m]", "Carry: displacement from start"),
+            ("fig_carry_velocity.png", "velocity [m/s]", "Carry: velocity"),
+            ("fig_carry_acceleration.png", "acceleration [m/s^2]", "Carry: acceleration"),
+        )
+    ):
+        series = [(label, ys[idx], style) for label, (style, ys) in curves.items()]
+        files.append(_save(_ee_figure(t, series, unit, title, "norm"), out / fname))
+    fig = Figure(figsize=(7.5, 4.6))
+    ax1 = fig.add_subplot(2, 1, 1)
+    ax1.plot(t, 1e3 * R[:, 19], label="position [mm]")
+    ax1.plot(t, R[:, 20], label="rotation [deg]")
+    ax1.set_ylabel("grasp error")
+    ax1.legend(fontsize=7)
+    ax1.grid(alpha=0.3)
+    ax2 = fig.add_subplot(2, 1, 2)
+    ax2.plot(t, R[:, 21], label="internal force [N]")
+    ax2.plot(t, 1e3 * R[:, 22], label="twist residual [mm/s]")
+    ax2.set_xlabel("time [s]")
+    ax2.legend(fontsize=7)
+    ax2.grid(alpha=0.3)
+    files.append(_save(fig, out / "fig_carry_grasp.png"))
+    return files
+
+
 def step4_carry(out: Path, quick: bool = False) -> dict:
     """Both arms carry the bar in ``DualArmCarry-v0``: the master follows a quintic, the slave
     follows through the env's master-slave projection (the paper's eqs. 9-11).
@@ -534,10 +580,11 @@ def step4_carry(out: Path, quick: bool = False) -> dict:
     force and the velocity-constraint residual ``|v_r - (v_l + w_l x r)|`` measured by MuJoCo.
     """
     from .env import DualArmCarryEnv
-    from .policies import OBS
+    from .layout import OBS
 
-    env = DualArmCarryEnv(action_mode="master", terminate_on_success=False,
-                          object_mass_range=(0.4, 0.4), com_offset_range=0.0)
+    env = DualArmCarryEnv(
+        action_mode="master", terminate_on_success=False, object_mass_range=(0.4, 0.4), com_offset_range=0.0
+    )
     obs, _ = env.reset(seed=CARRY_SEED)
     m, d = env.model, env.data
     duration = 2.0 if quick else 5.0
@@ -555,53 +602,39 @@ def step4_carry(out: Path, quick: bool = False) -> dict:
     for k in range(n + 1):
         if k > 0:
             q = obs[OBS["q_left"]].astype(float)
-            action = (QD[k] + 5.0 * (Q[k] - q)) / env.max_joint_speed
+            action = (QD[k] + 5.0 * (Q[k] - q)) / env.params.max_joint_speed
             obs, _, _, _, info = env.step(np.clip(action, -1, 1))
             broken += info["grasp_broken"]
         V_l, V_r = _site_velocity(m, d, sl), _site_velocity(m, d, sr)
         r = d.site_xpos[sr] - d.site_xpos[sl]
         residual = np.linalg.norm(V_r[:3] - (V_l[:3] + np.cross(V_l[3:], r)))
         gp, gr = env.grasp_error()
-        rows.append(np.concatenate([
-            [t[k]], d.qpos[env._obj_qpos : env._obj_qpos + 3], d.qvel[env._obj_qvel : env._obj_qvel + 3],
-            d.site_xpos[sl], V_l[:3], d.site_xpos[sr], V_r[:3],
-            [gp, np.degrees(gr), env.internal_force(), residual],
-        ]))
+        rows.append(
+            np.concatenate(
+                [
+                    [t[k]],
+                    d.qpos[env._obj_qpos : env._obj_qpos + 3],
+                    d.qvel[env._obj_qvel : env._obj_qvel + 3],
+                    d.site_xpos[sl],
+                    V_l[:3],
+                    d.site_xpos[sr],
+                    V_r[:3],
+                    [gp, np.degrees(gr), env.internal_force(), residual],
+                ]
+            )
+        )
     R = np.array(rows)
     obj_p, obj_v, l_p, l_v, r_p, r_v = (R[:, i : i + 3] for i in (1, 4, 7, 10, 13, 16))
     acc = {name: np.gradient(v, env.dt, axis=0) for name, v in (("object", obj_v), ("left", l_v), ("right", r_v))}
     data = np.column_stack([R, acc["object"], acc["left"], acc["right"]])
-    cols = (["time[s]", "obj_x[m]", "obj_y[m]", "obj_z[m]", "obj_vx[m/s]", "obj_vy[m/s]", "obj_vz[m/s]"]
-            + [f"{h}_{c}" for h in ("left", "right") for c in ("x[m]", "y[m]", "z[m]", "vx[m/s]", "vy[m/s]", "vz[m/s]")]
-            + ["grasp_error_pos[m]", "grasp_error_rot[deg]", "internal_force[N]", "twist_residual[m/s]"]
-            + [f"{h}_a{c}[m/s^2]" for h in ("obj", "left", "right") for c in "xyz"])
+    cols = (
+        ["time[s]", "obj_x[m]", "obj_y[m]", "obj_z[m]", "obj_vx[m/s]", "obj_vy[m/s]", "obj_vz[m/s]"]
+        + [f"{h}_{c}" for h in ("left", "right") for c in ("x[m]", "y[m]", "z[m]", "vx[m/s]", "vy[m/s]", "vz[m/s]")]
+        + ["grasp_error_pos[m]", "grasp_error_rot[deg]", "internal_force[N]", "twist_residual[m/s]"]
+        + [f"{h}_a{c}[m/s^2]" for h in ("obj", "left", "right") for c in "xyz"]
+    )
     files = [_write_csv(out / "step4_carry.csv", cols, data)]
-    curves = {  # label, line style, (displacement, velocity, acceleration)
-        "object": ("-", (obj_p - obj_p[0], obj_v, acc["object"])),
-        "left hand": ("--", (l_p - l_p[0], l_v, acc["left"])),
-        "right hand": (":", (r_p - r_p[0], r_v, acc["right"])),
-    }
-    for idx, (fname, unit, title) in enumerate((
-        ("fig_carry_displacement.png", "displacement [m]", "Carry: displacement from start"),
-        ("fig_carry_velocity.png", "velocity [m/s]", "Carry: velocity"),
-        ("fig_carry_acceleration.png", "acceleration [m/s^2]", "Carry: acceleration"),
-    )):
-        series = [(label, ys[idx], style) for label, (style, ys) in curves.items()]
-        files.append(_save(_ee_figure(t, series, unit, title, "norm"), out / fname))
-    fig = Figure(figsize=(7.5, 4.6))
-    ax1 = fig.add_subplot(2, 1, 1)
-    ax1.plot(t, 1e3 * R[:, 19], label="position [mm]")
-    ax1.plot(t, R[:, 20], label="rotation [deg]")
-    ax1.set_ylabel("grasp error")
-    ax1.legend(fontsize=7)
-    ax1.grid(alpha=0.3)
-    ax2 = fig.add_subplot(2, 1, 2)
-    ax2.plot(t, R[:, 21], label="internal force [N]")
-    ax2.plot(t, 1e3 * R[:, 22], label="twist residual [mm/s]")
-    ax2.set_xlabel("time [s]")
-    ax2.legend(fontsize=7)
-    ax2.grid(alpha=0.3)
-    files.append(_save(fig, out / "fig_carry_grasp.png"))
+    files += _carry_figures(out, t, R, obj_p, obj_v, l_p, l_v, r_p, r_v, acc)
     final_err = float(np.linalg.norm(obj_p[-1] - goal[:3, 3]))
     checks = {
         "carry_grasp_error_pos": _check(R[:, 19].max(), "carry_grasp_error_pos", "m"),
@@ -610,8 +643,14 @@ def step4_carry(out: Path, quick: bool = False) -> dict:
         "carry_final_pos_error": _check(final_err, "carry_final_pos_error", "m"),
         "carry_grasp_breaks": _check(broken, "carry_grasp_breaks", "count"),
     }
-    return _step_result(checks, files, out, duration_s=duration, peak_internal_force_N=float(np.abs(R[:, 21]).max()),
-                        object_path_m=float(np.sum(np.linalg.norm(np.diff(obj_p, axis=0), axis=1))))
+    return _step_result(
+        checks,
+        files,
+        out,
+        duration_s=duration,
+        peak_internal_force_N=float(np.abs(R[:, 21]).max()),
+        object_path_m=float(np.sum(np.linalg.norm(np.diff(obj_p, axis=0), axis=1))),
+    )
 
 
 # ----------------------------------------------------------------------------------------------
@@ -682,8 +721,10 @@ def run(out_dir, quick: bool = False) -> dict:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m dualarm_env.paper", description=__doc__.splitlines()[0])
-    parser.add_argument("--out", required=True, help="output folder for plots, CSV data and the summary")
+    parser = argparse.ArgumentParser(prog="dualarm-paper", description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--out", default="out/paper", help="output folder for plots, CSV data and the summary (default: out/paper)"
+    )
     parser.add_argument("--quick", action="store_true", help=f"step 3: {SIM_STEPS_QUICK} steps instead of {SIM_STEPS}")
     args = parser.parse_args(argv)
     return 0 if run(args.out, quick=args.quick)["passed"] else 1

@@ -1,6 +1,6 @@
 """Scripted quintic-trajectory baselines for ``DualArmCarry-v0``, with SB3's ``predict`` interface.
 
-Both policies read only the observation (see the env docstring's table, :data:`OBS`), plan when an
+Both policies read only the observation (through the named layout :data:`dualarm_env.layout.OBS`), plan when an
 episode starts (``episode_start`` true, or the observation's elapsed-time entry is 0) and then
 track their plan with feed-forward plus proportional feedback:
 
@@ -26,16 +26,10 @@ from . import kinematics as K
 from . import model as M
 from . import projection as P
 from .exceptions import InvalidInput
+from .layout import OBS, OBS_ELAPSED
 from .trajectory import PoseInterpolator, quat_conj, quat_log, quat_mul, quat_to_mat, quintic_time_scaling
 
 __all__ = ["OBS", "QuinticJointPolicy", "QuinticCartesianPolicy", "RandomPolicy"]
-
-# Observation slices (the env docstring's table).
-OBS = dict(
-    q_left=slice(0, 6), q_right=slice(6, 12), qd_left=slice(12, 18), qd_right=slice(18, 24),
-    object_pos=slice(24, 27), object_quat=slice(27, 31), goal_pos=slice(31, 34),
-    goal_quat=slice(34, 38), pos_error=slice(38, 41), rot_error=slice(41, 44), elapsed=51,
-)
 
 
 class _ScriptedPolicy:
@@ -44,14 +38,16 @@ class _ScriptedPolicy:
     supported_modes: tuple[str, ...] = ()
 
     def __init__(self, env, speed_fraction: float = 0.5, min_duration: float = 1.0):
-        u = env.unwrapped if hasattr(env, "unwrapped") else env
+        u = _single_env(env)
         if getattr(u, "action_mode", None) not in self.supported_modes:
             raise InvalidInput(
                 f"{type(self).__name__} supports action_mode in {self.supported_modes}, "
-                f"got {getattr(u, 'action_mode', None)!r}"
+                f"got {getattr(u, 'action_mode', None)!r} (from {type(env).__name__})"
             )
-        if not 0 < speed_fraction <= 1:
+        if not (_finite(speed_fraction) and 0 < speed_fraction <= 1):
             raise InvalidInput(f"speed_fraction must be in (0, 1], got {speed_fraction!r}")
+        if not (_finite(min_duration) and min_duration > 0):
+            raise InvalidInput(f"min_duration must be a finite number > 0 [s], got {min_duration!r}")
         self.action_mode = u.action_mode
         self.dt = float(u.dt)
         self.max_episode_steps = int(u.max_episode_steps)
@@ -64,22 +60,33 @@ class _ScriptedPolicy:
         self.observation_space = u.observation_space
         self._plans: list = []
 
+    def _plan(self, obs: np.ndarray):
+        raise NotImplementedError  # the subclasses plan
+
+    def _act(self, obs: np.ndarray, plan) -> np.ndarray:
+        raise NotImplementedError
+
     def _time(self, obs: np.ndarray) -> float:
-        return float(round(obs[OBS["elapsed"]] * self.max_episode_steps)) * self.dt
+        return float(round(obs[OBS_ELAPSED] * self.max_episode_steps)) * self.dt
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         """Action(s) for observation(s) ``(obs_dim,)`` or ``(n_envs, obs_dim)``; returns ``(action, state)``."""
         obs = np.asarray(observation, dtype=np.float64)
         single = obs.ndim == 1
         obs = obs.reshape(1, -1) if single else obs
-        if obs.shape[1] != self.observation_space.shape[0]:
+        if obs.ndim != 2 or obs.shape[1] != self.observation_space.shape[0]:
             raise InvalidInput(f"observation must have {self.observation_space.shape[0]} entries, got {obs.shape}")
+        if not np.isfinite(obs).all():
+            bad = np.argwhere(~np.isfinite(obs))[:, -1]
+            raise InvalidInput(f"observation has non-finite entries at indices {sorted(set(bad.tolist()))}")
         starts = np.zeros(len(obs), bool) if episode_start is None else np.asarray(episode_start, bool).reshape(-1)
+        if len(starts) != len(obs):
+            raise InvalidInput(f"episode_start must have one entry per observation ({len(obs)}), got {len(starts)}")
         if len(self._plans) != len(obs):
             self._plans = [None] * len(obs)
         actions = np.empty((len(obs),) + self.action_space.shape, dtype=np.float32)
         for i, o in enumerate(obs):
-            if self._plans[i] is None or starts[i] or o[OBS["elapsed"]] == 0:
+            if self._plans[i] is None or starts[i] or o[OBS_ELAPSED] == 0:
                 self._plans[i] = self._plan(o)
             actions[i] = np.clip(self._act(o, self._plans[i]), -1.0, 1.0)
         return (actions[0] if single else actions), state
@@ -95,7 +102,7 @@ class QuinticJointPolicy(_ScriptedPolicy):
 
     def __init__(self, env, speed_fraction: float = 0.5, min_duration: float = 1.0, joint_gain: float = 5.0):
         super().__init__(env, speed_fraction, min_duration)
-        self.joint_gain = float(joint_gain)
+        self.joint_gain = _gain("joint_gain", joint_gain)
         self._obj_T_hand = {s: M.object_T_hand(s) for s in ("left", "right")}
 
     def _goal_q(self, arm: K.DHArm, q_now: np.ndarray, world_T_goal: np.ndarray) -> np.ndarray:
@@ -130,7 +137,7 @@ class QuinticCartesianPolicy(_ScriptedPolicy):
 
     def __init__(self, env, speed_fraction: float = 0.5, min_duration: float = 1.0, pose_gain: float = 5.0):
         super().__init__(env, speed_fraction, min_duration)
-        self.pose_gain = float(pose_gain)
+        self.pose_gain = _gain("pose_gain", pose_gain)
         self._l_T_obj = np.linalg.inv(M.object_T_hand("left"))
 
     def _plan(self, obs):
@@ -183,6 +190,26 @@ class RandomPolicy(_ScriptedPolicy):
         return self._rng.uniform(-1.0, 1.0, self.action_space.shape)
 
 
+def _single_env(env):
+    """The DualArmCarryEnv behind a Gymnasium env, wrapper, or a vector env (SB3's or Gymnasium's)."""
+    if hasattr(env, "num_envs") and hasattr(env, "get_attr"):
+        try:
+            return env.get_attr("unwrapped", [0])[0]  # SB3 VecEnv: get_attr(name, indices)
+        except TypeError:
+            return env.get_attr("unwrapped")[0]  # Gymnasium VectorEnv: get_attr(name)
+    return env.unwrapped if hasattr(env, "unwrapped") else env
+
+
+def _finite(x) -> bool:
+    return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, bool) and bool(np.isfinite(x))
+
+
+def _gain(name: str, x) -> float:
+    if not (_finite(x) and x >= 0):
+        raise InvalidInput(f"{name} must be a finite number >= 0 [1/s], got {x!r}")
+    return float(x)
+
+
 def _unit(q) -> np.ndarray:
     q = np.asarray(q, dtype=np.float64)
     return q / np.linalg.norm(q)
@@ -193,4 +220,3 @@ def _pose(p, quat) -> np.ndarray:
     T[:3, :3] = quat_to_mat(_unit(quat))
     T[:3, 3] = p
     return T
-

@@ -25,9 +25,16 @@ the tests hold the kernels to.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
+import mujoco
 import numpy as np
 
 __all__ = [
+    "ProjectionInputs",
+    "joint_rates",
+    "RESIDUAL_LINEAR",
+    "RESIDUAL_ANGULAR",
     "PINV_EPS",
     "PINV_LAMBDA_MAX",
     "PROJECTION_DAMPING",
@@ -47,6 +54,9 @@ __all__ = [
 PINV_EPS = 0.02  # singular value below which the pseudo-inverse is damped
 PINV_LAMBDA_MAX = 0.05  # damping at a singularity
 PROJECTION_DAMPING = 1e-3  # regularisation of A A^T in project_joint_velocities
+# Largest relative twist of the hands the feed-forward command may leave near a singularity.
+RESIDUAL_LINEAR = 0.002  # [m/s]
+RESIDUAL_ANGULAR = 0.02  # [rad/s]
 
 
 def twist_transfer(r) -> np.ndarray:
@@ -111,9 +121,7 @@ def master_slave(qd_l, J_l, J_r_pinv, r, fb_twist) -> tuple[np.ndarray, np.ndarr
     return u_ff, u_fb
 
 
-def object_twist(
-    twist, J_l_pinv, J_r_pinv, r_l, r_r, fb_twist
-) -> tuple[np.ndarray, np.ndarray]:
+def object_twist(twist, J_l_pinv, J_r_pinv, r_l, r_r, fb_twist) -> tuple[np.ndarray, np.ndarray]:
     """Both arms' rates for an object twist (cooperative task space).
 
     Args:
@@ -192,3 +200,84 @@ def feasible_scale(u_ff, u_fb, lo, hi, s_max: float = 1.0) -> tuple[float, np.nd
         s = min(s, float(np.min((lo[dn] - u_fb[dn]) / u_ff[dn])))
     s = max(s, 0.0)
     return s, s * u_ff + u_fb
+
+
+@dataclass(frozen=True)
+class ProjectionInputs:
+    """Everything one step's projection reads, at the joint reference ``q_ref``.
+
+    Built by ``DualArmCarryEnv.projection_inputs(action)``; consumed by :func:`joint_rates`
+    (this module's numpy pipeline) and by :func:`dualarm_env.kernels.project` (the compiled one
+    the env runs), so the two can be compared on the same input.
+    """
+
+    mode: str  # "master", "object", "projected" or "free"
+    action: np.ndarray  # (6,) or (12,) the command in [-1, 1]
+    q_ref: np.ndarray  # (12,) joint reference [rad]
+    q_lo: np.ndarray  # (12,) joint lower limits [rad]
+    q_hi: np.ndarray  # (12,) joint upper limits [rad]
+    J_l: np.ndarray  # (6, 6) left tool Jacobian at q_ref (world, rows (v, w))
+    J_r: np.ndarray  # (6, 6) right tool Jacobian at q_ref
+    GJ_l: np.ndarray  # (6, 6) the left chain's Jacobian at the right tool point (the kernel's G(r) J_l)
+    p_l: np.ndarray  # (3,) left tool point at q_ref [m]
+    R_l: np.ndarray  # (3, 3) left tool orientation
+    p_r: np.ndarray  # (3,) right tool point [m]
+    R_r: np.ndarray  # (3, 3)
+    l_R_r: np.ndarray  # (3, 3) right grasp frame in the left one (the grasp)
+    l_p_r: np.ndarray  # (3,) [m]
+    l_p_obj: np.ndarray  # (3,) object origin in the left grasp frame [m]
+    dt: float  # control period [s]
+    max_joint_speed: float  # [rad/s] at action 1
+    max_object_speed: float  # [m/s] at action 1, "object" mode
+    max_object_angular_speed: float  # [rad/s] at action 1, "object" mode
+    closure_gain: float  # k [1/s]
+
+
+def closure_twist(inp: ProjectionInputs) -> np.ndarray:
+    """``k e`` (6,): the right hand's pose error against where the grasp puts it, times the gain.
+
+    Position: ``p_l + R_l l_p_r - p_r``; rotation: the rotation vector of ``R_l l_R_r R_r^T``
+    (through MuJoCo's ``mju_mat2Quat`` and ``mju_quat2Vel``).
+    """
+    q, rv = np.empty(4), np.empty(3)
+    mujoco.mju_mat2Quat(q, (inp.R_l @ inp.l_R_r @ inp.R_r.T).ravel())
+    mujoco.mju_quat2Vel(rv, q, 1.0)
+    return inp.closure_gain * np.concatenate([inp.p_l + inp.R_l @ inp.l_p_r - inp.p_r, rv])
+
+
+def joint_rates(inp: ProjectionInputs) -> tuple[np.ndarray, float, float, float, bool]:
+    """The whole projection of one step, in numpy: ``(qd (12,) [rad/s], scale, cond_l, cond_r, damped)``.
+
+    Per-joint rate bounds from the speed limit and the distance to the joint limits; the mode's
+    feed-forward and feedback parts; near a singularity (damped inverse) the residual bound;
+    then the largest feasible scale. The twist transfer is ``twist_transfer(r) @ J_l`` here,
+    not the kernel's point Jacobian ``GJ_l``, and the SVDs are numpy's.
+    """
+    v = inp.max_joint_speed
+    lo = np.clip((inp.q_lo - inp.q_ref) / inp.dt, -v, v)
+    hi = np.clip((inp.q_hi - inp.q_ref) / inp.dt, -v, v)
+    a = np.asarray(inp.action, dtype=float)
+    cond_l, cond_r = condition_number(inp.J_l), condition_number(inp.J_r)
+    if inp.mode == "free":
+        return np.clip(v * a, lo, hi), 1.0, cond_l, cond_r, False
+    fb = closure_twist(inp)
+    r = inp.p_r - inp.p_l
+    J_r_pinv, _, damped = damped_pinv_info(inp.J_r)
+    if inp.mode == "master":
+        u_ff, u_fb = master_slave(v * a, inp.J_l, J_r_pinv, r, fb)
+    elif inp.mode == "object":
+        J_l_pinv, _, damped_l = damped_pinv_info(inp.J_l)
+        damped = damped or damped_l
+        twist = np.concatenate([inp.max_object_speed * a[:3], inp.max_object_angular_speed * a[3:]])
+        p_o = inp.p_l + inp.R_l @ inp.l_p_obj
+        u_ff, u_fb = object_twist(twist, J_l_pinv, J_r_pinv, inp.p_l - p_o, inp.p_r - p_o, fb)
+    elif inp.mode == "projected":
+        u_ff, u_fb = project_joint_velocities(v * a, inp.J_l, inp.J_r, r, fb)
+        damped = False
+    else:
+        raise ValueError(f"mode {inp.mode!r} is invalid: expected master, object, projected or free")
+    s_max = 1.0
+    if damped:
+        s_max = residual_scale(constraint_residual(u_ff, inp.J_l, inp.J_r, r), RESIDUAL_LINEAR, RESIDUAL_ANGULAR)
+    s, qd = feasible_scale(u_ff, u_fb, lo, hi, s_max)
+    return qd, s, cond_l, cond_r, damped

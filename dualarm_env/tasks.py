@@ -41,11 +41,15 @@ __all__ = [
 
 TASK_PRESETS: dict[str, dict[str, Any]] = {
     "default": dict(
-        center=M.HOME_OBJECT_POS, pos_half_range=(0.04, 0.05, 0.04), max_tilt_deg=10.0,
+        center=M.HOME_OBJECT_POS,
+        pos_half_range=(0.04, 0.05, 0.04),
+        max_tilt_deg=10.0,
         min_goal_distance=0.02,
     ),
     "hard": dict(
-        center=M.HOME_OBJECT_POS, pos_half_range=(0.08, 0.10, 0.08), max_tilt_deg=25.0,
+        center=M.HOME_OBJECT_POS,
+        pos_half_range=(0.08, 0.10, 0.08),
+        max_tilt_deg=25.0,
         min_goal_distance=0.02,
     ),
 }
@@ -105,7 +109,7 @@ def hold(world_T_obj: np.ndarray, q_seed: np.ndarray | None = None) -> tuple[np.
         ok &= np.atleast_1d(res.converged)
         ok &= np.all((qa > arm.q_min + JOINT_MARGIN) & (qa < arm.q_max - JOINT_MARGIN), axis=1)
         ok &= np.atleast_1d(K.manipulability(arm, qa)) >= MIN_MANIPULABILITY
-    return (q[0], bool(ok[0])) if single else (q, ok)
+    return (q[0], bool(ok[0])) if single else (q, ok)  # type: ignore[return-value]
 
 
 def build_pose_table(preset: str, size: int = TABLE_SIZE, seed: int = _SEED) -> dict[str, np.ndarray]:
@@ -114,7 +118,9 @@ def build_pose_table(preset: str, size: int = TABLE_SIZE, seed: int = _SEED) -> 
     from .trajectory import mat_to_quat
 
     rng = np.random.default_rng(seed)
-    poses, qs, drawn = [], [], 0
+    poses: list[np.ndarray] = []
+    qs: list[np.ndarray] = []
+    drawn = 0
     while sum(len(p) for p in poses) < size:
         T = draw_poses(preset, 4 * size, rng)
         q, ok = hold(T)
@@ -127,7 +133,7 @@ def build_pose_table(preset: str, size: int = TABLE_SIZE, seed: int = _SEED) -> 
     return dict(pose=pose, q=q, acceptance=np.array(kept / drawn))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def pose_table(preset: str) -> tuple[np.ndarray, np.ndarray]:
     """The shipped table of ``preset``: ``(pose (N, 7), q (N, 12))``, read-only."""
     with np.load(table_path(preset)) as data:
@@ -142,7 +148,7 @@ def main() -> None:
         table = build_pose_table(preset)
         path = table_path(preset)
         tmp = path.with_name(path.stem + ".tmp.npz")
-        np.savez_compressed(tmp, **table)
+        np.savez_compressed(tmp, **table)  # type: ignore[arg-type]
         tmp.replace(path)
         print(f"wrote {path}: {len(table['pose'])} poses, acceptance {float(table['acceptance']):.3f}")
 

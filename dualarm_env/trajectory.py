@@ -56,16 +56,12 @@ def _array(name: str, x, ndim: int | None = None, shape: tuple | None = None) ->
         raise InvalidInput(f"{name} must be numeric; got {x!r} ({e})") from None
     if ndim is not None and a.ndim != ndim:
         raise InvalidInput(f"{name} must be {ndim}-D; got shape {a.shape}")
-    if shape is not None and (
-        a.ndim != len(shape) or any(s is not None and s != d for s, d in zip(shape, a.shape))
-    ):
+    if shape is not None and (a.ndim != len(shape) or any(s is not None and s != d for s, d in zip(shape, a.shape))):
         want = "(" + ", ".join("n" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
         raise InvalidInput(f"{name} must have shape {want}; got shape {a.shape}")
     if not np.all(np.isfinite(a)):
         bad = np.argwhere(~np.isfinite(a))[0]
-        raise InvalidInput(
-            f"{name} must be finite; got {float(a[tuple(bad)])} at index {tuple(int(i) for i in bad)}"
-        )
+        raise InvalidInput(f"{name} must be finite; got {float(a[tuple(bad)])} at index {tuple(int(i) for i in bad)}")
     return a
 
 
@@ -84,8 +80,7 @@ def _times(name: str, t, min_len: int = 2) -> np.ndarray:
     if np.any(steps <= 0):
         k = int(np.argmax(steps <= 0))
         raise InvalidInput(
-            f"{name} must be strictly increasing; got {name}[{k}]={float(t[k])!r}, "
-            f"{name}[{k + 1}]={float(t[k + 1])!r}"
+            f"{name} must be strictly increasing; got {name}[{k}]={float(t[k])!r}, {name}[{k + 1}]={float(t[k + 1])!r}"
         )
     return t
 
@@ -376,8 +371,8 @@ def _read_rows(path) -> tuple[np.ndarray, np.ndarray, list[int]]:
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as e:
-        line = data[: e.start].count(b"\n") + 1
-        raise TrajectoryFileError(f"{path}, line {line}: not UTF-8 text ({e.reason})") from None
+        bad_line = data[: e.start].count(b"\n") + 1
+        raise TrajectoryFileError(f"{path}, line {bad_line}: not UTF-8 text ({e.reason})") from None
     rows: list[list[float]] = []
     linenos: list[int] = []
     lines = text.splitlines()
@@ -385,15 +380,15 @@ def _read_rows(path) -> tuple[np.ndarray, np.ndarray, list[int]]:
         line = raw.strip()
         if not line or line.startswith("#"):
             continue
-        fields = [f.strip() for f in line.split(",")] if "," in line else line.split()
+        fields = [x.strip() for x in line.split(",")] if "," in line else line.split()
         where = f"{path}, line {lineno}"
         values = []
-        for f in fields:
-            if not re.fullmatch(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?|[+-]?(nan|inf|infinity)", f, re.I):
-                raise TrajectoryFileError(f"{where}: field {f!r} is not a number")
-            v = float(f)
+        for field in fields:
+            if not re.fullmatch(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?|[+-]?(nan|inf|infinity)", field, re.I):
+                raise TrajectoryFileError(f"{where}: field {field!r} is not a number")
+            v = float(field)
             if not np.isfinite(v):
-                raise TrajectoryFileError(f"{where}: value {f!r} is not finite")
+                raise TrajectoryFileError(f"{where}: value {field!r} is not finite")
             values.append(v)
         if not rows and len(values) < 2:
             raise TrajectoryFileError(

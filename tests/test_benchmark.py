@@ -1,15 +1,14 @@
-"""train/benchmark.py: a tiny benchmark run and the consistency of its outputs, errors, ablation, payload sweep.
+"""dualarm_env.benchmark (dualarm-benchmark): a tiny run, its outputs' consistency, errors, ablation, payload sweep.
 
 CI-sized: 2 policies x 3 episodes for the main run (subprocess, 2 workers), 1 episode for the
-other modes (in-process, 1 worker); learned policies are untrained 16x16 SAC models.
+other modes (in-process, 1 worker); learned policies are untrained 16x16 SAC models, besides one
+episode of a shipped one. Subprocesses run in a temporary folder outside the clone.
 """
 
 import csv
-import math
 import re
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -19,11 +18,11 @@ import yaml
 pytest.importorskip("matplotlib")
 pytest.importorskip("stable_baselines3")
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+from dualarm_env import benchmark as B  # noqa: E402
+from dualarm_env import learned  # noqa: E402
+from dualarm_env.layout import OBS  # noqa: E402
 
-from train import benchmark as B  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 FLOAT = re.compile(r"-?\d+(?:\.\d+)?(?:e[-+]?\d+)?")
@@ -54,9 +53,8 @@ def assert_close(text: str, value: str):
     assert float(text) == pytest.approx(float(value), rel=1e-3, abs=1e-12), (text, value)
 
 
-def run_cli(args, timeout=120):
-    return subprocess.run([sys.executable, str(ROOT / "train" / "benchmark.py"), *args], cwd=ROOT,
-                          capture_output=True, text=True, timeout=timeout)
+def run_cli(args, cwd, timeout=120, head=("-m", "dualarm_env.benchmark")):
+    return subprocess.run([sys.executable, *head, *args], cwd=cwd, capture_output=True, text=True, timeout=timeout)
 
 
 # ------------------------------------------------------------------------------ statistics
@@ -76,14 +74,16 @@ def test_wilson_interval_known_values():
 @pytest.fixture(scope="module")
 def small_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("bench")
-    t = time.time()
-    r = run_cli(["--policies", "joint,random", "--episodes", "3", "--workers", "2", "--out", str(out)])
+    r = run_cli(
+        ["--policies", "joint,random", "--episodes", "3", "--workers", "2", "--out", str(out)],
+        cwd=tmp_path_factory.mktemp("cwd"),
+    )
     assert r.returncode == 0, r.stdout + r.stderr
-    return out, r.stdout, time.time() - t
+    return out, r.stdout
 
 
 def test_outputs_exist_and_pngs_are_pngs(small_run):
-    out, stdout, _ = small_run
+    out, stdout = small_run
     for name in ("summary.md", "summary.csv", "episodes.csv", "metrics.png", "curves_joint.png", "curves_random.png"):
         assert (out / name).is_file(), name
     for png in out.glob("*.png"):
@@ -92,7 +92,7 @@ def test_outputs_exist_and_pngs_are_pngs(small_run):
 
 
 def test_episode_records_share_seeds_and_have_no_nan(small_run):
-    out, _, _ = small_run
+    out, _ = small_run
     rows = read_csv(out / "episodes.csv")
     assert list(rows[0]) == list(B.EPISODE_FIELDS)
     assert len(rows) == 6
@@ -113,7 +113,7 @@ def test_episode_records_share_seeds_and_have_no_nan(small_run):
 
 
 def test_summary_matches_episodes_and_markdown(small_run):
-    out, _, _ = small_run
+    out, _ = small_run
     episodes = read_csv(out / "episodes.csv")
     summary = {r["policy"]: r for r in read_csv(out / "summary.csv")}
     table = md_rows((out / "summary.md").read_text())
@@ -150,35 +150,76 @@ def test_summary_matches_episodes_and_markdown(small_run):
                 assert_close(nums[1], s[f"{key}_std"])
 
 
-def test_header_and_timing(small_run):
-    out, _, wall = small_run
+def test_header(small_run):
+    out, _ = small_run
     head = (out / "summary.md").read_text().splitlines()[0]
-    for part in ("commit", "cores", "3 episodes", "task 'default'", f"seeds {B.SEED_BASE}..{B.SEED_BASE + 2}"):
+    for part in (
+        "commit",
+        "cores",
+        "3 episodes",
+        "task 'default'",
+        f"seeds {B.SEED_BASE}..{B.SEED_BASE + 2}",
+        "wall time",
+    ):
         assert part in head, (part, head)
-    assert wall < 90
 
 
 def test_in_process_single_worker_gives_the_same_episodes(small_run, tmp_path):
-    out, _, _ = small_run
-    res = B.main(["--policies", "joint,random", "--episodes", "3", "--workers", "1", "--out", str(tmp_path), "--no-plots"])
+    out, _ = small_run
+    res = B.main(
+        ["--policies", "joint,random", "--episodes", "3", "--workers", "1", "--out", str(tmp_path), "--no-plots"]
+    )
     assert not list(tmp_path.glob("*.png"))
     assert (tmp_path / "episodes.csv").read_text() == (out / "episodes.csv").read_text()
     assert [r["policy"] for r in res["summary"]] == ["joint", "random"]
 
 
 # ------------------------------------------------------------------------------ errors before running
-def test_unknown_policy_errors_fast_and_lists_the_valid_names(tmp_path):
-    t = time.time()
-    with pytest.raises(B.BenchmarkError, match=r"unknown policy 'nope'.*joint, cartesian, random"):
+def test_unknown_policy_errors_before_running_and_lists_the_valid_names(tmp_path, monkeypatch):
+    monkeypatch.setattr(B, "run_jobs", lambda *a, **k: pytest.fail("episodes ran"))
+    with pytest.raises(B.BenchmarkError, match=r"unknown policy 'nope'.*joint, cartesian, random, sac_master"):
         B.main(["--policies", "joint,nope", "--out", str(tmp_path / "out")])
-    assert time.time() - t < 5
     assert not (tmp_path / "out").exists()  # nothing ran, nothing written
 
 
-def test_cli_reports_errors_without_a_traceback():
-    r = run_cli(["--policies", "nope", "--episodes", "1"])
+def test_an_unwritable_out_fails_before_running(tmp_path, monkeypatch):
+    from dualarm_env.exceptions import OutputError
+
+    monkeypatch.setattr(B, "run_jobs", lambda *a, **k: pytest.fail("episodes ran"))
+    (tmp_path / "taken").write_text("a file, not a folder")
+    with pytest.raises(OutputError, match="is a file, not a folder"):
+        B.main(["--policies", "joint", "--episodes", "1", "--out", str(tmp_path / "taken" / "out")])
+
+
+def test_cli_reports_errors_without_a_traceback(tmp_path, capsys):
+    r = run_cli(["--policies", "nope", "--episodes", "1"], cwd=tmp_path)
     assert r.returncode == 1
     assert "error: unknown policy 'nope'" in r.stderr and "Traceback" not in r.stderr
+    assert B.cli(["--policies", "nope"]) == 1 and "error: unknown policy" in capsys.readouterr().err
+    assert B.cli(["--help"]) == 0 and "--out results/benchmark" in capsys.readouterr().out
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_shipped_policy_by_name_from_anywhere_without_the_trainer(tmp_path):
+    # a regular install's view: a shipped policy by name, the default --out under the working
+    # directory, and the trainer never imported (the learned policy loads through dualarm_env.learned)
+    code = (
+        "import sys; from dualarm_env.benchmark import cli; "
+        "rc = cli(['--policies', 'sac_master_lowpass,joint', '--episodes', '1', '--workers', '1', '--no-plots']); "
+        "assert 'dualarm_env.train' not in sys.modules; raise SystemExit(rc)"
+    )
+    r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=180)
+    assert r.returncode == 0, r.stdout + r.stderr
+    rows = read_csv(tmp_path / "out" / "benchmark" / "summary.csv")
+    assert [row["policy"] for row in rows] == ["sac_master_lowpass", "joint"]
+    assert rows[0]["successes"] == "1" and rows[0]["grasp_breaks"] == "0"
+
+
+def test_launcher_is_thin_and_runs_from_anywhere(tmp_path):
+    text = (ROOT / "train" / "benchmark.py").read_text()
+    assert "sys.path" not in text and len([ln for ln in text.splitlines() if ln.strip()]) <= 4
+    r = run_cli(["--help"], cwd=tmp_path, head=(str(ROOT / "train" / "benchmark.py"),))
+    assert r.returncode == 0 and "usage: dualarm-benchmark" in r.stdout, r.stderr
 
 
 def test_missing_model_zip_is_named(tmp_path):
@@ -187,22 +228,28 @@ def test_missing_model_zip_is_named(tmp_path):
         B.main(["--policies", str(missing), "--out", str(tmp_path / "out")])
 
 
-@pytest.mark.parametrize("args, pattern", [
-    (["--episodes", "0"], r"--episodes=0"),
-    (["--episodes", "-3"], r"--episodes=-3"),
-    (["--seed-base", "-1"], r"--seed-base=-1"),
-    (["--mass", "-0.2"], r"--mass=-0.2"),
-    (["--mass", "nan"], r"--mass=nan"),
-    (["--com-offset", "0", "inf", "0"], r"--com-offset"),
-    (["--workers", "0"], r"--workers=0"),
-    (["--payload-sweep", "--mass", "0.4"], r"cannot be combined with --payload-sweep"),
-    (["--ablation", "--action-mode", "free"], r"cannot be combined with --ablation"),
-    (["--policies", "joint", "--action-mode", "object"], r"'joint'.*does not support --action-mode 'object'.*master, projected"),
-    (["--policies", "cartesian", "--action-mode", "projected"], r"'cartesian'.*object, master"),
-    (["--policies", "joint,joint"], r"listed twice"),
-    (["--policies", "joint,,random"], r"empty name"),
-    (["--ablation", "--policies", "cartesian"], r"12-D"),
-])
+@pytest.mark.parametrize(
+    "args, pattern",
+    [
+        (["--episodes", "0"], r"--episodes=0"),
+        (["--episodes", "-3"], r"--episodes=-3"),
+        (["--seed-base", "-1"], r"--seed-base=-1"),
+        (["--mass", "-0.2"], r"--mass=-0.2"),
+        (["--mass", "nan"], r"--mass=nan"),
+        (["--com-offset", "0", "inf", "0"], r"--com-offset"),
+        (["--workers", "0"], r"--workers=0"),
+        (["--payload-sweep", "--mass", "0.4"], r"cannot be combined with --payload-sweep"),
+        (["--ablation", "--action-mode", "free"], r"cannot be combined with --ablation"),
+        (
+            ["--policies", "joint", "--action-mode", "object"],
+            r"'joint'.*does not support --action-mode 'object'.*master, projected",
+        ),
+        (["--policies", "cartesian", "--action-mode", "projected"], r"'cartesian'.*object, master"),
+        (["--policies", "joint,joint"], r"listed twice"),
+        (["--policies", "joint,,random"], r"empty name"),
+        (["--ablation", "--policies", "cartesian"], r"12-D"),
+    ],
+)
 def test_malformed_options_error_before_running(args, pattern, tmp_path):
     with pytest.raises(B.BenchmarkError, match=pattern):
         B.main(args + ["--out", str(tmp_path / "out")])
@@ -210,21 +257,32 @@ def test_malformed_options_error_before_running(args, pattern, tmp_path):
 
 
 # ------------------------------------------------------------------------------ learned policies
-def _save_tiny_sac(run_dir: Path, env_kwargs: dict, env=None, normalize=True, config=True) -> Path:
-    """An untrained 16x16 SAC in a train.py-style run folder (model.zip, vecnormalize.pkl, config.yaml)."""
+def _save_tiny_sac(
+    run_dir: Path, env_kwargs: dict, env=None, normalize=True, config=True, max_episode_steps=None
+) -> Path:
+    """An untrained 16x16 SAC in a dualarm-train-style run folder (model.zip, vecnormalize.pkl, config.yaml).
+
+    ``env_kwargs`` may hold ``max_episode_steps``, as the trainer before the packaging refactor wrote it.
+    """
     import gymnasium as gym
     from stable_baselines3 import SAC
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     run_dir.mkdir(parents=True)
-    env = env or B.make_env(env_kwargs, 250)
+    env = env or B.make_env({k: v for k, v in env_kwargs.items() if k != "max_episode_steps"}, 250)
     venv = DummyVecEnv([lambda: env])
     if normalize:
         venv = VecNormalize(venv, norm_reward=False)
         venv.save(str(run_dir / "vecnormalize.pkl"))
-    SAC("MlpPolicy", venv, policy_kwargs=dict(net_arch=[16, 16]), buffer_size=10, seed=0).save(run_dir / "model.zip")
+    SAC("MlpPolicy", venv, policy_kwargs={"net_arch": [16, 16]}, buffer_size=10, seed=0).save(run_dir / "model.zip")
     if config:
-        cfg = dict(algo="sac", env_id="DualArmCarry-v0", env_kwargs=env_kwargs, max_episode_steps=env_kwargs.get("max_episode_steps"))
+        cfg = {
+            "algo": "sac",
+            "env_id": "DualArmCarry-v0",
+            "env_kwargs": env_kwargs,
+            "normalize": {"norm_obs": True} if normalize else False,
+            "max_episode_steps": max_episode_steps or env_kwargs.get("max_episode_steps"),
+        }
         (run_dir / "config.yaml").write_text(yaml.safe_dump(cfg))
     assert isinstance(env, gym.Env)
     return run_dir
@@ -234,7 +292,10 @@ def test_model_with_the_wrong_observation_space_names_both_shapes(tmp_path):
     import gymnasium as gym
 
     run = _save_tiny_sac(tmp_path / "pendulum", {}, env=gym.make("Pendulum-v1"), normalize=False, config=False)
-    with pytest.raises(B.BenchmarkError, match=r"observation space has shape \(3,\).*observation shape \(58,\)"):
+    with (
+        pytest.raises(B.BenchmarkError, match=r"observation space has shape \(3,\).*observation shape \(58,\)"),
+        pytest.warns(UserWarning, match="RAW observations"),
+    ):  # no config, no statistics: said so
         B.main(["--policies", str(run / "model.zip"), "--out", str(tmp_path / "out")])
     # a 6-D master policy where the ablation needs 12-D actions, given explicitly
     master = _save_tiny_sac(tmp_path / "master_run", {"action_mode": "master"}, normalize=False)
@@ -244,12 +305,25 @@ def test_model_with_the_wrong_observation_space_names_both_shapes(tmp_path):
 
 def test_learned_policies_shipped_and_from_a_path(tmp_path, monkeypatch):
     shipped = tmp_path / "policies"
+    # an old-style record (the horizon among the env arguments) and a new one (the horizon alone)
     _save_tiny_sac(shipped / "sac_tiny", {"action_mode": "master", "max_episode_steps": 20})
-    monkeypatch.setattr(B, "POLICY_DIR", shipped)
-    user = _save_tiny_sac(tmp_path / "runs" / "my_run", {"action_mode": "object", "max_episode_steps": 20,
-                                                         "task": "hard"}, normalize=False)
-    res = B.main(["--policies", f"joint,sac_tiny,{user / 'model.zip'}", "--episodes", "1", "--workers", "1",
-                  "--out", str(tmp_path / "out"), "--no-plots"])
+    monkeypatch.setattr(learned, "POLICY_DIR", shipped)
+    user = _save_tiny_sac(
+        tmp_path / "runs" / "my_run", {"action_mode": "object", "task": "hard"}, normalize=False, max_episode_steps=20
+    )
+    res = B.main(
+        [
+            "--policies",
+            f"joint,sac_tiny,{user / 'model.zip'}",
+            "--episodes",
+            "1",
+            "--workers",
+            "1",
+            "--out",
+            str(tmp_path / "out"),
+            "--no-plots",
+        ]
+    )
     rows = {r["policy"]: r for r in res["summary"]}
     assert set(rows) == {"joint", "sac_tiny", "my_run"}
     assert rows["sac_tiny"]["action_mode"] == "master" and rows["my_run"]["action_mode"] == "object"
@@ -257,13 +331,22 @@ def test_learned_policies_shipped_and_from_a_path(tmp_path, monkeypatch):
     assert eps["sac_tiny"]["steps"] <= 20 and eps["my_run"]["steps"] <= 20  # their training time limit
     assert {r["seed"] for r in res["episodes"]} == {B.SEED_BASE}
     # the default policy list picks the shipped folder up (between the scripted ones and random)
-    out = B.main(["--episodes", "1", "--workers", "1", "--out", str(tmp_path / "out2"), "--no-plots",
-                  "--seed-base", "5"])
+    out = B.main(
+        ["--episodes", "1", "--workers", "1", "--out", str(tmp_path / "out2"), "--no-plots", "--seed-base", "5"]
+    )
     assert [r["policy"] for r in out["summary"]] == ["joint", "cartesian", "sac_tiny", "random"]
 
 
+def test_a_normalised_policy_without_its_statistics_is_refused(tmp_path):
+    run = _save_tiny_sac(tmp_path / "run", {"action_mode": "master"})
+    (run / "vecnormalize.pkl").unlink()
+    with pytest.raises(B.BenchmarkError, match=r"policy 'run': .*no VecNormalize statistics were found"):
+        B.main(["--policies", str(run), "--out", str(tmp_path / "out")])
+    assert not (tmp_path / "out").exists()
+
+
 def test_no_shipped_policies_is_a_note(tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr(B, "POLICY_DIR", tmp_path / "empty")
+    monkeypatch.setattr(learned, "POLICY_DIR", tmp_path / "empty")
     res = B.main(["--episodes", "1", "--workers", "1", "--out", str(tmp_path / "out"), "--no-plots"])
     assert [r["policy"] for r in res["summary"]] == ["joint", "cartesian", "random"]
     assert "no shipped learned policies" in capsys.readouterr().out
@@ -276,7 +359,10 @@ def test_ablation_run(tmp_path):
     for name in ("ablation.md", "ablation.csv", "ablation_episodes.csv"):
         assert (out / name).is_file()
     rows = read_csv(out / "ablation.csv")
-    assert [(r["policy"], r["mode"], r["projection"]) for r in rows] == [("joint", "projected", "on"), ("joint", "free", "off")]
+    assert [(r["policy"], r["mode"], r["projection"]) for r in rows] == [
+        ("joint", "projected", "on"),
+        ("joint", "free", "off"),
+    ]
     eps = read_csv(out / "ablation_episodes.csv")
     assert [(r["mode"], int(r["seed"])) for r in eps] == [("projected", B.SEED_BASE), ("free", B.SEED_BASE)]
     for r in rows:
@@ -319,10 +405,13 @@ def test_same_task_for_every_fixed_payload():
     env = B.make_env({}, 250)
     obs = []
     for mass in (0.2, 0.8):
-        o, _ = env.reset(seed=B.SEED_BASE, options=B._payload_options(dict(mass=mass, com_offset=None), B.SEED_BASE,
-                                                                       dict(object_mass_range=(0.3, 0.5), com_offset_range=0.02)))
+        options = B.payload_options(
+            {"mass": mass, "com_offset": None}, B.SEED_BASE, {"object_mass_range": (0.3, 0.5), "com_offset_range": 0.02}
+        )
+        o, _ = env.reset(seed=B.SEED_BASE, options=options)
         obs.append(o)
-    np.testing.assert_array_equal(obs[0][31:38], obs[1][31:38])  # the same goal
+    for key in ("goal_pos", "goal_quat"):  # the same goal
+        np.testing.assert_array_equal(obs[0][OBS[key]], obs[1][OBS[key]])
     # the same start pose from the table; the arms settle under the payload at reset (a sag of < 1 cm)
-    assert np.linalg.norm(obs[0][24:27] - obs[1][24:27]) < 0.01
-    assert math.isfinite(float(obs[0][24]))
+    assert np.linalg.norm(obs[0][OBS["object_pos"]] - obs[1][OBS["object_pos"]]) < 0.01
+    assert np.all(np.isfinite(obs[0][OBS["object_pos"]]))

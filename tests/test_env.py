@@ -59,17 +59,25 @@ def test_sb3_env_checker_passes_without_warnings():
         sb3.check_env(env, warn=True)
 
 
-def test_docstring_argument_table_matches_signature():
+def test_docstring_argument_table_matches_signature_and_params():
+    """The Arguments table lists every EnvParams field and explicit constructor argument, with
+    its default (Reacher's docstring once drifted from its code)."""
+    import dataclasses
+
+    from dualarm_env.params import EnvParams
+
     doc = DualArmCarryEnv.__doc__
     table = doc.split("## Arguments")[1].split("##")[0]
     rows = re.findall(r"^\s*\| (\w+) \| (.+?) \|", table, re.M)
     documented = {name: default for name, default in rows if name != "argument"}
-    params = {k: v.default for k, v in inspect.signature(DualArmCarryEnv.__init__).parameters.items() if k != "self"}
+    sig = inspect.signature(DualArmCarryEnv.__init__).parameters
+    params = {k: v.default for k, v in sig.items() if k != "self" and v.kind is not v.VAR_KEYWORD}
+    params.update({f.name: f.default for f in dataclasses.fields(EnvParams)})
     assert set(documented) == set(params)
     for name, default in params.items():
         text = documented[name]
         value = None if text == "None" else eval(text)  # literals only (table of defaults)
-        assert value == default, f"docstring says {name}={text}, signature says {default!r}"
+        assert value == default, f"docstring says {name}={text}, the code says {default!r}"
 
 
 def _parse_range(text):
@@ -108,8 +116,13 @@ def test_reward_terms_sum_to_reward_and_info_has_required_keys(mode):
         _, r, term, trunc, info = env.step(rng.uniform(-1, 1, env.action_space.shape))
         terms = {k: v for k, v in info.items() if k.startswith("reward_")}
         assert set(terms) == {
-            "reward_pos", "reward_rot", "reward_success", "reward_action_rate",
-            "reward_joint_jerk", "reward_internal_force", "reward_drop",
+            "reward_pos",
+            "reward_rot",
+            "reward_success",
+            "reward_action_rate",
+            "reward_joint_jerk",
+            "reward_internal_force",
+            "reward_drop",
         }
         assert r == pytest.approx(sum(terms.values()), abs=1e-12)
         for key in ("is_success", "grasp_error_pos", "grasp_error_rot", "internal_force", "grasp_broken"):
@@ -225,7 +238,9 @@ def test_reset_options_fix_start_goal_and_payload():
     u = env.unwrapped
     start = np.concatenate(u.object_pose())
     goal = np.concatenate(u.goal_pose())
-    obs, info = env.reset(seed=99, options=dict(start_pose=start, goal_pose=goal, object_mass=0.45, com_offset=[0.01, 0, 0]))
+    obs, info = env.reset(
+        seed=99, options=dict(start_pose=start, goal_pose=goal, object_mass=0.45, com_offset=[0.01, 0, 0])
+    )
     # the object starts at start_pose and then settles for 0.1 s under the payload (~2 mm sag)
     pos, quat = u.object_pose()
     np.testing.assert_allclose(pos, start[:3], atol=3e-3)
@@ -261,16 +276,17 @@ def test_invalid_constructor_arguments_name_the_key(kw, match):
 def test_yaml_presets_load_and_unknown_keys_are_rejected(tmp_path):
     from dualarm_env.config import CONFIG_DIR
 
-    for path in sorted(CONFIG_DIR.glob("*.yaml")):
-        env = make(config=str(path))
-        env.reset(seed=0)
-        env.step(env.action_space.sample())
+    for path in sorted((CONFIG_DIR / "env").glob("*.yaml")):
+        for config in (str(path), path.stem):  # a path and the shipped name
+            env = make(config=config)
+            env.reset(seed=0)
+            env.step(env.action_space.sample())
     bad = tmp_path / "bad.yaml"
     bad.write_text("action_mode: master\npos_wieght: 3\n")
     with pytest.raises(ConfigError, match=r"pos_wieght.*allowed keys"):
         make(config=str(bad))
     bad.write_text("action_mode: sideways\n")
-    with pytest.raises(ValueError, match="action_mode='sideways'"):
+    with pytest.raises(ValueError, match=r"action_mode='sideways'.*bad\.yaml"):
         make(config=str(bad))
 
 
@@ -319,9 +335,15 @@ def test_rgb_render_shows_arms_and_object():
     geoms_in_view = set(np.unique(seg[..., 0])) - {-1}
     names = {mujoco.mj_id2name(u.model, mujoco.mjtObj.mjOBJ_GEOM, g) or "" for g in geoms_in_view}
     assert "object" in names
-    link_geoms = {g for g in geoms_in_view if u.model.geom_bodyid[g] != 0
-                  and "/link" in mujoco.mj_id2name(u.model, mujoco.mjtObj.mjOBJ_BODY, u.model.geom_bodyid[g])}
-    sides = {mujoco.mj_id2name(u.model, mujoco.mjtObj.mjOBJ_BODY, u.model.geom_bodyid[g]).split("/")[0] for g in link_geoms}
+    link_geoms = {
+        g
+        for g in geoms_in_view
+        if u.model.geom_bodyid[g] != 0
+        and "/link" in mujoco.mj_id2name(u.model, mujoco.mjtObj.mjOBJ_BODY, u.model.geom_bodyid[g])
+    }
+    sides = {
+        mujoco.mj_id2name(u.model, mujoco.mjtObj.mjOBJ_BODY, u.model.geom_bodyid[g]).split("/")[0] for g in link_geoms
+    }
     assert sides == {"left", "right"}
     depth = make(render_mode="depth_array", width=64, height=48)
     depth.reset(seed=0)

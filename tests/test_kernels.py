@@ -12,6 +12,7 @@ import pytest
 
 import dualarm_env  # noqa: F401  (registers the env)
 from dualarm_env import kernels
+from dualarm_env import layout as L
 from dualarm_env import projection as P
 from dualarm_env.env import DualArmCarryEnv
 
@@ -45,50 +46,18 @@ def test_jacobi_svd_matches_lapack():
         np.testing.assert_allclose(G - np.diag(np.diag(G)), 0, atol=1e-12 * ref[0] ** 2)
 
 
-def reference_joint_rates(env, a):
-    """The numpy pipeline of :mod:`dualarm_env.projection` for the env's current ``q_ref``.
-
-    Independent of the kernel's choices: Jacobians as MuJoCo's site Jacobians with
-    ``twist_transfer`` (not the point Jacobian), numpy's SVD (not Jacobi), the closure rotation
-    through ``mju_mat2Quat``/``mju_quat2Vel``, ``np.linalg.solve`` in the projection.
-    """
-    v = env.max_joint_speed
-    lo = np.clip((env._q_lo - env._q_ref) / env.dt, -v, v)
-    hi = np.clip((env._q_hi - env._q_ref) / env.dt, -v, v)
-    env._ref_kinematics()
-    p_l, R_l, p_r, R_r = (x.copy() for x in env._ref_poses)
-    J_l, J_r = env._J_l.copy(), env._J_r.copy()
-    cond_l, cond_r = P.condition_number(J_l), P.condition_number(J_r)
-    if env.action_mode == "free":
-        return np.clip(v * a, lo, hi), 1.0, cond_l, cond_r, False
-    q, rv = np.empty(4), np.empty(3)
-    mujoco.mju_mat2Quat(q, (R_l @ env._l_R_r @ R_r.T).ravel())
-    mujoco.mju_quat2Vel(rv, q, 1.0)
-    fb = env.closure_gain * np.concatenate([p_l + R_l @ env._l_p_r - p_r, rv])
-    J_r_pinv, _, damped = P.damped_pinv_info(J_r)
-    if env.action_mode == "master":
-        u_ff, u_fb = P.master_slave(v * a, J_l, J_r_pinv, p_r - p_l, fb)
-    elif env.action_mode == "object":
-        J_l_pinv, _, damped_l = P.damped_pinv_info(J_l)
-        damped = damped or damped_l
-        twist = np.concatenate([env.max_object_speed * a[:3], env.max_object_angular_speed * a[3:]])
-        p_o = p_l + R_l @ env._l_p_obj
-        u_ff, u_fb = P.object_twist(twist, J_l_pinv, J_r_pinv, p_l - p_o, p_r - p_o, fb)
-    else:
-        u_ff, u_fb = P.project_joint_velocities(v * a, J_l, J_r, p_r - p_l, fb)
-        damped = False
-    s_max = 1.0
-    if damped:
-        s_max = P.residual_scale(P.constraint_residual(u_ff, J_l, J_r, p_r - p_l), 0.002, 0.02)
-    s, qd = P.feasible_scale(u_ff, u_fb, lo, hi, s_max)
-    return qd, s, cond_l, cond_r, damped
-
-
 @pytest.mark.parametrize("mode", ["master", "object", "projected", "free"])
 def test_joint_rate_kernel_matches_the_numpy_reference(mode):
+    """kernels.project against projection.joint_rates on the same public ProjectionInputs.
+
+    The reference is independent of the kernel's choices: ``twist_transfer(r) @ J_l`` (not the
+    point Jacobian), numpy's SVD (not Jacobi), the closure rotation through MuJoCo's
+    ``mju_mat2Quat``/``mju_quat2Vel``, ``np.linalg.solve`` in the projection.
+    """
     env = DualArmCarryEnv(action_mode=mode)
     env.reset(seed=3)
-    q0 = env._q_ref.copy()
+    start = env.projection_inputs(np.zeros(env.action_space.shape))
+    q0, q_lo, q_hi = start.q_ref, start.q_lo, start.q_hi
     rng = np.random.default_rng(4)
     n_damped = n_scaled = 0
     for k in range(300):
@@ -96,11 +65,10 @@ def test_joint_rate_kernel_matches_the_numpy_reference(mode):
         if k % 3 == 0:  # close to a singularity: the damped inverse and residual scaling
             j, val = SINGULAR[rng.integers(len(SINGULAR))]
             q[j] = val + rng.uniform(-0.02, 0.02)
-        env._q_ref[:] = np.clip(q, env._q_lo, env._q_hi)
-        a = rng.uniform(-1, 1, env._n_act) * (3 if k % 5 == 0 else 1)  # some saturate
-        a = np.clip(a, -1, 1)
-        qd_ref, s_ref, cl_ref, cr_ref, damped = reference_joint_rates(env, a)
-        qd, s, cl, cr = env._joint_rates(a)
+        a = rng.uniform(-1, 1, env.action_space.shape) * (3 if k % 5 == 0 else 1)  # some saturate
+        inp = env.projection_inputs(np.clip(a, -1, 1), q_ref=np.clip(q, q_lo, q_hi))
+        qd_ref, s_ref, cl_ref, cr_ref, damped = P.joint_rates(inp)
+        qd, s, cl, cr = kernels.project(inp)
         np.testing.assert_allclose(qd, qd_ref, rtol=0, atol=1e-9)
         assert s == pytest.approx(s_ref, abs=1e-9)
         for c, c_ref in ((cl, cl_ref), (cr, cr_ref)):
@@ -116,23 +84,52 @@ def test_joint_rate_kernel_matches_the_numpy_reference(mode):
         assert n_damped > 20
 
 
+@pytest.mark.parametrize("mode", ["master", "object", "projected", "free"])
+def test_the_step_runs_the_kernel_on_its_projection_inputs(mode):
+    """What step() integrates is kernels.project of env.projection_inputs, bitwise: the joint
+    reference advances by qd dt."""
+    env = DualArmCarryEnv(action_mode=mode, terminate_on_grasp_break=False)  # free mode breaks it
+    env.reset(seed=5)
+    rng = np.random.default_rng(6)
+    for _ in range(20):
+        a = rng.uniform(-1, 1, env.action_space.shape)
+        inp = env.projection_inputs(a)
+        qd, *_ = kernels.project(inp)
+        env.step(a)
+        after = env.projection_inputs(a).q_ref
+        np.testing.assert_array_equal(after, inp.q_ref + qd * env.dt)
+
+
 def reference_measurements(env):
     """The env's public numpy methods and MuJoCo's quaternion functions for the goal error."""
     w = env.grasp_wrenches()
     gp, gr = env.grasp_error()
-    o = env._obj_qpos
-    p_obj, q_obj = env.data.qpos[o : o + 3], env.data.qpos[o + 3 : o + 7]
+    p_obj, q_obj = env.object_pose()
+    goal_pos, goal_quat = env.goal_pose()
+    R_goal = np.empty(9)
+    mujoco.mju_quat2Mat(R_goal, goal_quat)
     R_obj = np.empty(9)
     mujoco.mju_quat2Mat(R_obj, q_obj / np.linalg.norm(q_obj))
     q, dr = np.empty(4), np.empty(3)
-    mujoco.mju_mat2Quat(q, (env._goal_R @ R_obj.reshape(3, 3).T).ravel())
+    mujoco.mju_mat2Quat(q, (R_goal.reshape(3, 3) @ R_obj.reshape(3, 3).T).ravel())
     mujoco.mju_quat2Vel(dr, q, 1.0)
-    dp = env._goal_pos - p_obj
-    return np.concatenate([
-        dp, dr, np.linalg.norm(w[:, :3], axis=1), np.linalg.norm(w[:, 3:], axis=1),
-        [env.internal_force(w), gp if env._both_ok else 0.0, gr if env._both_ok else 0.0,
-         np.linalg.norm(dp), np.linalg.norm(dr)],
-    ])
+    dp = goal_pos - p_obj
+    both_ok = bool(env.data.eq_active.all())  # MuJoCo's own record of the welds in force
+    return np.concatenate(
+        [
+            dp,
+            dr,
+            np.linalg.norm(w[:, :3], axis=1),
+            np.linalg.norm(w[:, 3:], axis=1),
+            [
+                env.internal_force(w),
+                gp if both_ok else 0.0,
+                gr if both_ok else 0.0,
+                np.linalg.norm(dp),
+                np.linalg.norm(dr),
+            ],
+        ]
+    )
 
 
 def test_observe_kernel_matches_the_public_measurements():
@@ -140,26 +137,28 @@ def test_observe_kernel_matches_the_public_measurements():
     checked = after_break = 0
     for ep in range(12):
         # every other episode with a low grip limit: random actions then break grasps
-        env = DualArmCarryEnv(grip_force_limit=4.0 if ep % 2 else 30.0)
+        env = DualArmCarryEnv(grip_force_limit=4.0 if ep % 2 else 30.0, terminate_on_grasp_break=False)
         env.reset(seed=10 + ep)
         since_break = -1
         for _ in range(80):
-            was = list(env._grasp_ok)
+            was = env.data.eq_active.copy()  # the grasp welds in force before the step
             obs, _, term, trunc, info = env.step(rng.uniform(-1, 1, 6))
             ref = reference_measurements(env)
-            m = env._meas
-            if was == env._grasp_ok:  # (a break during the step releases the weld after it)
-                np.testing.assert_allclose(m[:12], ref[:12], rtol=1e-9, atol=1e-10)
+            m = env._meas  # the kernel's output, laid out as dualarm_env.layout's MEAS_*
+            if (was == env.data.eq_active).all():  # (a break during the step releases the weld after it)
+                np.testing.assert_allclose(m[: L.MEAS_GRASP_ROT], ref[: L.MEAS_GRASP_ROT], rtol=1e-9, atol=1e-10)
                 # the grasp rotation error is near zero, where acos amplifies rounding to 1e-8 rad
-                assert m[12] == pytest.approx(ref[12], abs=3e-8)
-                after_break += not all(was)
-            np.testing.assert_allclose(m[13:15], ref[13:], rtol=1e-9, atol=1e-12)
-            np.testing.assert_array_equal(obs[38:51], m[:13].astype(np.float32))
-            assert info["internal_force"] == m[10] and info["grasp_error_pos"] == m[11]
+                assert m[L.MEAS_GRASP_ROT] == pytest.approx(ref[L.MEAS_GRASP_ROT], abs=3e-8)
+                after_break += not was.all()
+            errors = slice(L.MEAS_POS_ERR, L.MEAS_ROT_ERR + 1)
+            np.testing.assert_allclose(m[errors], ref[errors], rtol=1e-9, atol=1e-12)
+            observed = obs[L.OBS["pos_error"].start : L.OBS["elapsed"].start]
+            np.testing.assert_array_equal(observed, m[: L.MEAS_OBSERVED].astype(np.float32))
+            assert info["internal_force"] == m[L.MEAS_F_INT] and info["grasp_error_pos"] == m[L.MEAS_GRASP_POS]
             checked += 1
             if trunc:
                 break
-            if term and since_break < 0:
+            if info["grasp_broken"] and since_break < 0:
                 since_break = 0  # keep stepping a few steps with a released grasp
             if since_break >= 0:
                 since_break += 1

@@ -52,9 +52,7 @@ def test_fk_all_frames_and_batch():
 def test_tool_points_along_x6():
     """The 138 mm tool offset runs along x6: tool point = frame-5 origin + 0.138 x6."""
     frames = K.fk(K.LEFT_ARM, random_q(K.LEFT_ARM, 20, 1), all_frames=True)
-    np.testing.assert_allclose(
-        frames[:, 6, :3, 3], frames[:, 5, :3, 3] + 0.138 * frames[:, 6, :3, 0], atol=1e-12
-    )
+    np.testing.assert_allclose(frames[:, 6, :3, 3], frames[:, 5, :3, 3] + 0.138 * frames[:, 6, :3, 0], atol=1e-12)
 
 
 @pytest.mark.parametrize("seed", [0, 1])
@@ -62,9 +60,7 @@ def test_mirror_identity(seed):
     q = random_q(K.LEFT_ARM, 50, seed)
     lhs = K.MIRROR @ K.fk(K.LEFT_ARM, q) @ K.MIRROR
     np.testing.assert_allclose(lhs, K.fk(K.RIGHT_ARM, -q), atol=1e-12)
-    np.testing.assert_allclose(
-        K.MIRROR @ K.fk_world(K.LEFT_ARM, q) @ K.MIRROR, K.fk_world(K.RIGHT_ARM, -q), atol=1e-12
-    )
+    np.testing.assert_allclose(K.MIRROR @ K.fk_world(K.LEFT_ARM, q) @ K.MIRROR, K.fk_world(K.RIGHT_ARM, -q), atol=1e-12)
 
 
 @pytest.mark.parametrize("arm", ARMS, ids=lambda a: a.name)

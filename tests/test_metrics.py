@@ -155,3 +155,12 @@ def test_smoothness_report():
 def test_bad_input(call, pattern):
     with pytest.raises(InvalidInput, match=pattern):
         call()
+
+
+def test_ldlj_by_hand_on_a_cubic():
+    """x = k^3 at dt = 0.1 s, 5 samples: v_peak = 37 / 0.1 = 370, jerk = 6 / dt^3 = 6000 at the 2
+    stencil positions, integral = 2 * 6000^2 * 0.1, duration D = (5 - 1) * 0.1 = 0.4 s:
+    LDLJ = -ln(0.4^3 / 370^2 * 7.2e6) = -1.2137... (with D = 5 * 0.1 it would be -1.883)."""
+    pos = np.array([[0.0], [1.0], [8.0], [27.0], [64.0]])
+    assert log_dimensionless_jerk(pos, 0.1) == pytest.approx(-math.log(0.064 / 136900 * 7.2e6), rel=1e-12)
+    assert log_dimensionless_jerk(pos, 0.1) == pytest.approx(-1.2137, abs=1e-4)

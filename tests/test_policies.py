@@ -24,8 +24,12 @@ def run_episode(env, policy, seed):
 
 @pytest.mark.parametrize(
     "cls, mode",
-    [(QuinticJointPolicy, "master"), (QuinticJointPolicy, "projected"),
-     (QuinticCartesianPolicy, "object"), (QuinticCartesianPolicy, "master")],
+    [
+        (QuinticJointPolicy, "master"),
+        (QuinticJointPolicy, "projected"),
+        (QuinticCartesianPolicy, "object"),
+        (QuinticCartesianPolicy, "master"),
+    ],
 )
 def test_scripted_policies_succeed_on_seeded_episodes(cls, mode):
     env = gym.make("DualArmCarry-v0", action_mode=mode)
@@ -37,9 +41,12 @@ def test_scripted_policies_succeed_on_seeded_episodes(cls, mode):
 
 
 def test_policies_work_through_wrappers_and_vector_envs():
-    venv = gym.make_vec("DualArmCarry-v0", num_envs=2, vectorization_mode="sync",
-                        wrappers=[gym.wrappers.RecordEpisodeStatistics])
-    policy = QuinticCartesianPolicy(venv.envs[0], )
+    venv = gym.make_vec(
+        "DualArmCarry-v0", num_envs=2, vectorization_mode="sync", wrappers=[gym.wrappers.RecordEpisodeStatistics]
+    )
+    policy = QuinticCartesianPolicy(
+        venv.envs[0],
+    )
     obs, _ = venv.reset(seed=[1, 2])
     starts = np.ones(2, bool)
     done = np.zeros(2, bool)

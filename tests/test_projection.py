@@ -70,8 +70,9 @@ def test_object_twist_moves_both_hands_rigidly():
         p_o = 0.5 * (T_l[:3, 3] + T_r[:3, 3])
         J_l, J_r = K.jacobian_world(K.LEFT_ARM, q_l), K.jacobian_world(K.RIGHT_ARM, q_r)
         twist = rng.uniform(-1, 1, 6) * [0.1, 0.1, 0.1, 0.5, 0.5, 0.5]
-        u_ff, _ = P.object_twist(twist, P.damped_pinv(J_l)[0], P.damped_pinv(J_r)[0],
-                                 T_l[:3, 3] - p_o, T_r[:3, 3] - p_o, np.zeros(6))
+        u_ff, _ = P.object_twist(
+            twist, P.damped_pinv(J_l)[0], P.damped_pinv(J_r)[0], T_l[:3, 3] - p_o, T_r[:3, 3] - p_o, np.zeros(6)
+        )
         v_l = J_l @ u_ff[:6]
         v_r = J_r @ u_ff[6:]
         np.testing.assert_allclose(v_l[3:], twist[3:], atol=1e-9)

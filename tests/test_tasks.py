@@ -31,9 +31,7 @@ def test_table_joint_angles_hold_the_pose(preset):
         world_T_obj[:3, 3] = pose[i, :3]
         for k, arm in enumerate((K.LEFT_ARM, K.RIGHT_ARM)):
             qa = q[i, 6 * k : 6 * k + 6]
-            np.testing.assert_allclose(
-                K.fk_world(arm, qa), world_T_obj @ M.object_T_hand(arm.name), atol=1e-7
-            )
+            np.testing.assert_allclose(K.fk_world(arm, qa), world_T_obj @ M.object_T_hand(arm.name), atol=1e-7)
             assert np.all(qa > arm.q_min + tasks.JOINT_MARGIN) and np.all(qa < arm.q_max - tasks.JOINT_MARGIN)
             assert K.manipulability(arm, qa) >= tasks.MIN_MANIPULABILITY
 

@@ -434,7 +434,7 @@ def test_akima_derivatives_match_finite_differences_inside_intervals():
     for k in range(len(t) - 1):
         for frac in (0.2, 0.5, 0.8):  # away from knots: qdd jumps there (Akima is C1)
             x = t[k] + frac * (t[k + 1] - t[k])
-            (qm, qdm, _), (q, qd, qdd), (qp, qdp, _) = drv(x - h), drv(x), drv(x + h)
+            (qm, qdm, _), (_, qd, qdd), (qp, qdp, _) = drv(x - h), drv(x), drv(x + h)
             np.testing.assert_allclose((qp - qm) / (2 * h), qd, atol=1e-8)
             np.testing.assert_allclose((qdp - qdm) / (2 * h), qdd, atol=1e-6)
     # C1: velocity continuous across interior knots

@@ -1,4 +1,4 @@
-# TD3 hyperparameters for train/train.py, keyed by env id (rl-baselines3-zoo style).
+# TD3 hyperparameters for dualarm-train (`--config td3`), keyed by env id (rl-baselines3-zoo style).
 # Exploration: Gaussian action noise (reserved keys noise_type / noise_std, in action units).
 _defaults: &defaults
   policy: MlpPolicy

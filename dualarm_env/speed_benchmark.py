@@ -1,8 +1,8 @@
 """Speed and memory benchmark: kinematics, env step, physics, vector envs, resident memory.
 
-Run: ``python benchmarks/speed.py [--quick] [--out benchmarks/speed.md]``. Prints a Markdown
-table (also written to ``--out``) with the date, commit and machine; README's speed table is
-this output. ``--quick`` shortens every measurement (for a smoke test), so its numbers are noisy.
+Run: ``dualarm-speed [--quick] [--out results/speed.md]`` (or ``python -m
+dualarm_env.speed_benchmark``). Prints a Markdown table (also written to ``--out``) with the
+date, commit and machine; ``results/speed.md``, linked from the README, is this output. ``--quick`` shortens every measurement (for a smoke test), so its numbers are noisy.
 
 Measured, all in one run on one machine:
 * D-H FK, Jacobian and an IK solve (pure numpy, :mod:`dualarm_env.kinematics`) in microseconds
@@ -23,23 +23,20 @@ import argparse
 import datetime
 import platform
 import resource
-import sys
 import time
 from pathlib import Path
+from typing import Any
 
+import gymnasium as gym
+import mujoco
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-import gymnasium as gym  # noqa: E402
-import mujoco  # noqa: E402
-
-import dualarm_env  # noqa: E402,F401
-from dualarm_env import kinematics as K  # noqa: E402
-from dualarm_env import model as M  # noqa: E402
-from train.benchmark import git_commit  # noqa: E402
-from train.benchmark import machine as bench_machine  # noqa: E402
+import dualarm_env  # noqa: F401  (registers the env)
+from dualarm_env import kinematics as K
+from dualarm_env import model as M
+from dualarm_env.io import atomic_write_text, ensure_writable
+from dualarm_env.provenance import git_commit
+from dualarm_env.provenance import machine as bench_machine
 
 
 def per_call_us(fn, n: int, repeat: int = 3) -> float:
@@ -83,10 +80,16 @@ def kinematics_rows(n: int) -> list[tuple[str, float]]:
     return [
         ("D-H FK, one arm (numpy) [us/call]", per_call_us(lambda: K.fk(arm, q), n)),
         ("D-H Jacobian, one arm (numpy) [us/call]", per_call_us(lambda: K.jacobian(arm, q), n)),
-        ("D-H FK + Jacobian, both arms (numpy) [us/call]",
-         per_call_us(lambda: (K.fk(arm, q), K.jacobian(arm, q), K.fk(K.RIGHT_ARM, -q), K.jacobian(K.RIGHT_ARM, -q)), n)),
-        ("IK solve, one arm, target 0.1 rad from the seed [us/call]",
-         per_call_us(lambda: K.ik(arm, target, q_home, restarts=0), max(n // 20, 10))),
+        (
+            "D-H FK + Jacobian, both arms (numpy) [us/call]",
+            per_call_us(
+                lambda: (K.fk(arm, q), K.jacobian(arm, q), K.fk(K.RIGHT_ARM, -q), K.jacobian(K.RIGHT_ARM, -q)), n
+            ),
+        ),
+        (
+            "IK solve, one arm, target 0.1 rad from the seed [us/call]",
+            per_call_us(lambda: K.ik(arm, target, q_home, restarts=0), max(n // 20, 10)),
+        ),
         ("MuJoCo mj_kinematics + mj_comPos + 2x mj_jacSite (both arms) [us/call]", per_call_us(mj_both, n)),
     ]
 
@@ -97,7 +100,7 @@ def env_rows(n_steps: int) -> list[tuple[str, float]]:
     The raw loop starts from the same reset state and applies, step by step, the ``ctrl`` the env
     computed, so both integrate the same motion (a resting model would solve faster).
     """
-    env = gym.make("DualArmCarry-v0").unwrapped
+    env: Any = gym.make("DualArmCarry-v0").unwrapped
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1, 1, (n_steps, 6))
     ctrls = np.empty((n_steps, env.model.nu))
@@ -141,7 +144,7 @@ def env_rows(n_steps: int) -> list[tuple[str, float]]:
 
 
 def pusher_row(n_steps: int) -> tuple[str, float]:
-    env = gym.make("Pusher-v5").unwrapped
+    env: Any = gym.make("Pusher-v5").unwrapped
     env.reset(seed=0)
     a = np.zeros(env.action_space.shape)
     t = time.perf_counter()
@@ -188,10 +191,12 @@ def machine() -> str:
 
 
 def main(argv=None) -> str:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="dualarm-speed", description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="short runs (smoke test; noisy numbers)")
     ap.add_argument("--out", type=Path, default=None, help="also write the Markdown table here")
     args = ap.parse_args(argv)
+    if args.out is not None:
+        ensure_writable(args.out.parent, "--out")
     scale = 0.1 if args.quick else 1.0
     rows = kinematics_rows(int(5000 * scale))
     rows += env_rows(int(5000 * scale))
@@ -200,7 +205,8 @@ def main(argv=None) -> str:
     rows.append(memory_row(int(200_000 * scale)))
     lines = [
         f"Measured {datetime.date.today().isoformat()} at commit {git_commit()} on {machine()}"
-        + (" (--quick: short runs)" if args.quick else "") + ".",
+        + (" (--quick: short runs)" if args.quick else "")
+        + ".",
         "",
         "| measurement | value |",
         "|---|---|",
@@ -209,10 +215,15 @@ def main(argv=None) -> str:
     text = "\n".join(lines) + "\n"
     print(text)
     if args.out:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(text)
+        atomic_write_text(args.out, text)
     return text
 
 
+def cli(argv: list[str] | None = None) -> int:
+    """Console entry point ``dualarm-speed``."""
+    main(argv)
+    return 0
+
+
 if __name__ == "__main__":
-    main()
+    raise SystemExit(cli())

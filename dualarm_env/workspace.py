@@ -17,26 +17,27 @@ the default task box (+-4/5/4 cm, tilt <= 10 deg; 150 draws each, seeded) that b
 a 0.05 rad margin from every joint limit and manipulability >= 2e-4; the centre maximising that
 fraction times the median manipulability is chosen.
 
-Run: ``python docs/workspace_analysis.py`` (about 12 minutes on 2 cores; ``--centre-only`` runs the
-second pass alone for the layout in ``kinematics``); writes ``docs/workspace_analysis.csv``,
-``docs/task_centre.csv`` and ``docs/workspace_analysis.png``.
+Run: ``dualarm-workspace [--out DIR]`` (or ``python -m dualarm_env.workspace``; about 12 minutes on 2
+cores; ``--centre-only`` runs the second pass alone for the layout in ``kinematics``); writes
+``workspace_analysis.csv``, ``task_centre.csv`` and ``workspace_analysis.png`` to ``--out``
+(default ``out/workspace``; the committed ones are in ``results/workspace``).
 """
 
 from __future__ import annotations
 
+import argparse
 import csv
+import io
 import itertools
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from dualarm_env import kinematics as K  # noqa: E402
-from dualarm_env.tasks import random_tilts  # noqa: E402
+from dualarm_env import kinematics as K
+from dualarm_env.io import atomic_write_bytes, atomic_write_text, ensure_writable
+from dualarm_env.tasks import random_tilts
 
-OUT = Path(__file__).resolve().parent
 GRID = 0.025  # [m]
 N_ORI = 12
 MAX_TILT = np.deg2rad(25.0)
@@ -117,7 +118,16 @@ def evaluate(base_name, shoulder_y, grasp_name, rng):
     )
 
 
-def main() -> None:
+def _write_csv(path: Path, rows: list[dict]) -> None:
+    buf = io.StringIO(newline="")
+    w = csv.DictWriter(buf, fieldnames=list(rows[0]))
+    w.writeheader()
+    w.writerows(rows)
+    atomic_write_text(path, buf.getvalue())
+
+
+def layout_pass(out: Path) -> dict:
+    """The 18 layout x grasp candidates, then shoulder separations for the best."""
     rng = np.random.default_rng(0)
     rows = []
     t0 = time.time()
@@ -128,16 +138,14 @@ def main() -> None:
     for sy in (0.08, 0.16, 0.20):
         rows.append(evaluate(best["base"], sy, best["grasp"], rng))
         print(f"[{time.time() - t0:6.1f}s] {rows[-1]}", flush=True)
-    with open(OUT / "workspace_analysis.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
-    plot(rows)
+    _write_csv(out / "workspace_analysis.csv", rows)
+    plot(rows, out / "workspace_analysis.png")
     best = max(rows, key=lambda r: r["score_l"])
     print("best:", best)
+    return best
 
 
-def plot(rows) -> None:
+def plot(rows, path: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -156,10 +164,13 @@ def plot(rows) -> None:
     axes[-1].set_xticks(range(len(first)), labels, rotation=90, fontsize=7)
     fig.suptitle("Dual-arm workspace by shoulder direction and grasp (shoulder_y = 0.12 m)")
     fig.tight_layout()
-    fig.savefig(OUT / "workspace_analysis.png", dpi=110)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())
 
 
-def task_centre_pass(rng) -> dict:
+def task_centre_pass(rng, out: Path) -> dict:
     """Fraction of default-task poses holdable around candidate centres, current layout."""
     from dualarm_env import model as M
 
@@ -180,22 +191,43 @@ def task_centre_pass(rng) -> dict:
             w = K.manipulability(arm, res.q)
             ok &= res.converged & margin & (w >= 2e-4)
             manip = np.minimum(manip, w)
-        rows.append(dict(cx=round(cx, 3), cz=round(cz, 3), held_frac=float(ok.mean()),
-                         manip_median=float(np.median(manip[ok])) if ok.any() else 0.0))
+        rows.append(
+            dict(
+                cx=round(cx, 3),
+                cz=round(cz, 3),
+                held_frac=float(ok.mean()),
+                manip_median=float(np.median(manip[ok])) if ok.any() else 0.0,
+            )
+        )
         print(rows[-1], flush=True)
-    with open(OUT / "task_centre.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    _write_csv(out / "task_centre.csv", rows)
     # Holdable and away from singularities both matter: maximise their product.
     best = max(rows, key=lambda r: r["held_frac"] * r["manip_median"])
     print("best task centre:", best)
     return best
 
 
-if __name__ == "__main__":
-    if "--centre-only" in sys.argv:
-        task_centre_pass(np.random.default_rng(1))
+def cli(argv: list[str] | None = None) -> int:
+    """Console entry point ``dualarm-workspace``."""
+    ap = argparse.ArgumentParser(prog="dualarm-workspace", description=__doc__.splitlines()[0])
+    ap.add_argument(
+        "--out",
+        type=Path,
+        default=Path("out/workspace"),
+        help="output folder (default: out/workspace; the committed results: results/workspace)",
+    )
+    ap.add_argument(
+        "--centre-only", action="store_true", help="only the task-centre pass, for the layout in dualarm_env.kinematics"
+    )
+    args = ap.parse_args(argv)
+    ensure_writable(args.out, "--out")
+    if args.centre_only:
+        task_centre_pass(np.random.default_rng(1), args.out)
     else:
-        main()
+        layout_pass(args.out)
         print("(task centre pass: rerun with --centre-only after setting the layout in kinematics.py)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(cli())

@@ -2,7 +2,7 @@
 algo: sac
 env_id: DualArmCarry-v0
 seed: 0
-config_file: /work/main/configs/sac_lowpass.yaml
+config_file: sac_lowpass
 n_timesteps: 150000
 n_envs: 1
 vec_env: dummy

@@ -1,27 +1,28 @@
 """Constraint quality under random actions: does the projection hold the grasp?
 
-Run: ``python benchmarks/constraint.py [--episodes 20]``. For each action mode, ``--episodes``
+Run: ``dualarm-constraint [--episodes 20] [--out results/constraint.md]`` (or ``python -m
+dualarm_env.constraint_benchmark``). For each action mode, ``--episodes``
 seeded episodes (reset seed i, uniform random actions from ``numpy.random.default_rng(1000 + i)``;
 the same episodes as ``tests/test_env.py::test_constraint_holds_under_random_actions``) and
 prints a Markdown table: episodes whose grasp broke, and over all steps before any break the
 largest grasp error (hands' relative pose against its value at reset) and the largest weld
-force and torque of either hand; for modes that break it, the median step of the break. README's constraint table is this output.
+force and torque of either hand; for modes that break it, the median step of the break. ``results/constraint.md`` is this output.
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
+import datetime
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-import gymnasium as gym  # noqa: E402
-
-import dualarm_env  # noqa: E402,F401
-from dualarm_env.env import ACTION_MODES  # noqa: E402
+import dualarm_env  # noqa: F401  (registers the env)
+from dualarm_env.io import atomic_write_text, ensure_writable
+from dualarm_env.layout import OBS
+from dualarm_env.params import ACTION_MODES
+from dualarm_env.provenance import git_commit, machine
 
 
 def mode_stats(mode: str, episodes: int) -> dict:
@@ -32,14 +33,14 @@ def mode_stats(mode: str, episodes: int) -> dict:
     for seed in range(episodes):
         env.reset(seed=seed)
         rng = np.random.default_rng(1000 + seed)
-        for k in range(env.spec.max_episode_steps):
+        for k in range(env.unwrapped.max_episode_steps):  # type: ignore[attr-defined]
             obs, _, term, trunc, info = env.step(rng.uniform(-1, 1, env.action_space.shape))
             if info["grasp_broken"]:
                 broken += 1
                 break_steps.append(k + 1)
                 break
             gp, gr = max(gp, info["grasp_error_pos"]), max(gr, info["grasp_error_rot"])
-            force, torque = max(force, *obs[44:46]), max(torque, *obs[46:48])
+            force, torque = max(force, *obs[OBS["grasp_force"]]), max(torque, *obs[OBS["grasp_torque"]])
             if term or trunc:
                 break
     median = f"{np.median(break_steps):.0f}" if break_steps else "-"
@@ -47,12 +48,18 @@ def mode_stats(mode: str, episodes: int) -> dict:
 
 
 def main(argv=None) -> str:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--episodes", type=int, default=20)
+    ap = argparse.ArgumentParser(prog="dualarm-constraint", description=__doc__.splitlines()[0])
+    ap.add_argument("--episodes", type=int, default=20, help="episodes per action mode (default: 20)")
+    ap.add_argument("--out", type=Path, default=None, help="also write the Markdown table to this file")
     args = ap.parse_args(argv)
     if args.episodes < 1:
         ap.error(f"--episodes must be >= 1, got {args.episodes}")
+    if args.out is not None:
+        ensure_writable(args.out.parent, "--out")
     lines = [
+        f"Measured {datetime.date.today().isoformat()} at commit {git_commit()} on {machine()}; "
+        f"{args.episodes} episodes per mode.",
+        "",
         "| action mode | grasp broken | median step of the break | max grasp error [mm] | max grasp error [deg] | max hand force [N] | max hand torque [N m] |",
         "|---|---|---|---|---|---|---|",
     ]
@@ -62,10 +69,18 @@ def main(argv=None) -> str:
             f"| {mode} | {s['broken']} / {args.episodes} | {s['median']} | {1e3 * s['gp']:.2f} | {np.degrees(s['gr']):.2f} "
             f"| {s['force']:.1f} | {s['torque']:.2f} |"
         )
-    text = "\n".join(lines)
+    text = "\n".join(lines) + "\n"
     print(text)
+    if args.out is not None:
+        atomic_write_text(args.out, text)
     return text
 
 
+def cli(argv: list[str] | None = None) -> int:
+    """Console entry point ``dualarm-constraint``."""
+    main(argv)
+    return 0
+
+
 if __name__ == "__main__":
-    main()
+    raise SystemExit(cli())

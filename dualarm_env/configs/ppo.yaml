@@ -1,4 +1,4 @@
-# PPO hyperparameters for train/train.py, keyed by env id (rl-baselines3-zoo style).
+# PPO hyperparameters for dualarm-train (`--config ppo`), keyed by env id (rl-baselines3-zoo style).
 # Two subprocess envs (one per core), observations and rewards normalized with VecNormalize
 # (saved as vecnormalize.pkl in the run folder; its gamma defaults to the algorithm's).
 _defaults: &defaults

@@ -1,0 +1,623 @@
+"""Benchmark scripted against learned policies on ``DualArmCarry-v0``: success, accuracy, smoothness, forces.
+
+Usage (from any directory, after ``pip install dualarm-env[train]``; ``python -m
+dualarm_env.benchmark`` and, in a clone, ``python train/benchmark.py`` work the same)::
+
+    dualarm-benchmark                                          # every policy, 100 episodes each -> out/benchmark
+    dualarm-benchmark --policies sac_master_lowpass,joint --episodes 20 --task hard
+    dualarm-benchmark --policies joint,runs/my_run/model.zip --mass 0.45 --com-offset 0 0.01 0
+    dualarm-benchmark --ablation                               # constraint projection on / off
+    dualarm-benchmark --payload-sweep                          # held-out payload masses and CoM offsets
+    dualarm-benchmark --out results/benchmark                  # in a clone: refresh the committed results
+
+Policies (``--policies``, comma separated; default: all scripted + every shipped one + random):
+
+* ``joint``: :class:`~dualarm_env.policies.QuinticJointPolicy`, ``master`` mode (``--action-mode
+  projected`` plans both arms);
+* ``cartesian``: :class:`~dualarm_env.policies.QuinticCartesianPolicy`, ``object`` mode
+  (``--action-mode master`` is the other supported one);
+* ``random``: :class:`~dualarm_env.policies.RandomPolicy`, ``master`` mode (any mode), seeded
+  with the episode's seed, so every run of a seed draws the same actions;
+* a shipped learned policy: a name from :func:`dualarm_env.learned.shipped_policies` (the
+  package's ``assets/policies/<name>/``: ``model.zip`` and the ``config.yaml`` +
+  ``vecnormalize.pkl`` that dualarm-train wrote beside it), e.g. ``sac_master_lowpass``;
+* your own SB3 model: a path to a ``.zip`` or to a run folder of dualarm-train or
+  rl-baselines3-zoo (named after the folder, or after the zip's file name when it is not
+  ``model.zip``).
+
+Learned policies are loaded with :func:`dualarm_env.learned.load_policy` (raw observations are
+normalised with the run's VecNormalize statistics; a run that says it normalised but has no
+statistics is an error) and act deterministically. Their env is built with the training run's
+``env_kwargs`` (action mode, speeds, reward weights, ...) except what the benchmark sets for every
+policy alike: ``task`` (``--task``) and the payload distribution (``object_mass_range``,
+``com_offset_range``: the env defaults, or the fixed ``--mass`` / ``--com-offset``); the time
+limit is the run's (``max_episode_steps``). ``--action-mode`` applies to scripted policies (and to
+a model zip without a ``config.yaml``); a learned policy keeps its training action mode. The
+model's observation and action spaces must match that env's (checked before anything runs).
+``return`` is the sum of each policy's own env reward, so it compares only policies trained with
+the same reward weights; every other metric is measured the same way for all.
+
+Episodes: ``--episodes`` (100) held-out episodes per policy, ``env.reset(seed=seed_base + i)``,
+``i = 0..N-1``, ``--seed-base`` 1_000_000 -- far from the seeds training uses (dualarm-train seeds
+its envs with the run seed, its eval env with seed + 10_000). Every policy gets the same seeds,
+hence the same start/goal poses and payloads when they share task and payload options. A fixed
+payload (``--mass`` and/or ``--com-offset``, and every ``--payload-sweep`` condition) is passed to
+``reset(options=...)`` with both entries set (the one not given is drawn from the env's default
+range with ``numpy.random.default_rng([seed, 7])``), so the env's own random stream only draws the
+start and goal: all fixed-payload runs of a seed share the start and goal poses (drawn from the
+task's pose table; the start then differs by how far the arms sag under each payload while the
+env settles them at reset), which differ from those of a run with a random payload. Episodes last
+until success, a broken grasp or the time limit (the env's ``max_episode_steps``, 250 steps = 5 s).
+
+Per-episode record (``episodes.csv``; an empty field means "undefined", never NaN):
+
+| column | meaning |
+|---|---|
+| policy, seed | policy name, reset seed |
+| success | the success condition held at some step (the env ends the episode there) |
+| steps | env steps taken |
+| time_to_success | [s] steps until the first success times dt (0.02 s); empty without success |
+| final_pos_error | [m] object to goal distance after the last step |
+| final_rot_error | [deg] object to goal rotation angle after the last step |
+| grasp_broken | a hand's grasp broke (force/torque above the env's limits) |
+| peak_internal_force | [N] max of abs(info["internal_force"]) over the steps (a grasp break: the force that broke it) |
+| mean_internal_force | [N] mean of abs(info["internal_force"]) over the steps |
+| rms_joint_jerk | [rad/s^3] ``metrics.rms_joint_jerk`` of ``obs[OBS["q"]]`` (both arms); empty below 4 samples |
+| object_ldlj | ``metrics.log_dimensionless_jerk`` of the object's path ``obs[OBS["object_pos"]]``; empty if still |
+| action_change | :func:`dualarm_env.metrics.mean_squared_action_change` of the actions; empty for one step |
+| path_length | [m] length of the object's sampled position path |
+| path_ratio | path_length / straight-line distance from the start to the goal position |
+| joint_energy | [rad^2/s] sum over steps of abs(qd)^2 dt, qd = ``obs[OBS["qd"]]`` (both arms) |
+| return | sum of the rewards |
+
+``OBS`` is :data:`dualarm_env.layout.OBS`, the observation's named slices; the sampled paths
+include the reset observation, and jerks are taken at the control rate. The env is made with
+``gymnasium.make("DualArmCarry-v0", max_episode_steps=<time limit>, **env_kwargs)``: the time limit
+is passed only there (the env's elapsed-time observation follows it).
+
+Output (``--out``, default ``out/benchmark`` relative to the working directory, which git
+ignores in a clone; ``--out results/benchmark`` from a clone's root refreshes the committed results):
+
+* ``summary.md`` (also printed): a header line (date, git commit, machine, episodes, task, seeds,
+  payload) and a table per policy: success count, success rate with its 95% Wilson interval
+  (:func:`wilson_interval`), grasp-break count, and mean +- std (sample std, ddof 1) of every
+  continuous metric over all episodes where it is defined -- time to success over the successful
+  ones; ``(n=K)`` marks a metric defined in K episodes when K differs from the episode count;
+* ``summary.csv`` (the same numbers, full precision: ``<metric>_mean``, ``_std``, ``_n``),
+  ``episodes.csv``;
+* ``metrics.png``: bar charts per policy of the success rate (95% CI), final errors, RMS joint
+  jerk, object LDLJ, action change and internal force (mean, +- std);
+* ``curves_<policy>.png``: the first seed's episode -- master-arm joint angles
+  ``obs[OBS["q_left"]]``, velocities ``obs[OBS["qd_left"]]`` and accelerations (finite
+  differences of those velocities), and the object's
+  displacement from its start, velocity and acceleration (finite differences of its position),
+  xyz and norm -- drawn like the paper's Figures 5-7 and 9-11.
+
+``--ablation``, instead of the benchmark above: every policy with the closed-chain projection on
+(``projected`` mode: 12-D both-arm joint rates projected onto the constraint) and off (``free``
+mode: the same 12-D command, clipped per joint). ``joint`` plans both arms' quintics as in
+``projected`` mode (the policy is built on a ``projected`` env) and the same plan is fed to both
+envs; ``random`` draws the same actions in both; learned policies with a 12-D action (trained in
+``projected`` or ``free`` mode) run in both modes. Default policies: ``joint``, ``random`` and the
+shipped 12-D learned ones. Output: ``ablation.md``/``ablation.csv`` (success, grasp breaks,
+peak/mean internal force, final position error, per policy x mode) and ``ablation_episodes.csv``.
+
+``--payload-sweep``, instead of the benchmark above: held-out payloads, with the training ranges
+read from the env's defaults (mass U(0.3, 0.5) kg, CoM offset U(-0.02, 0.02)^3 m): a reference
+payload inside them (the range's middle mass, CoM offset 0), the masses 0.2, 0.6 and 0.8 kg
+(CoM offset 0) and the CoM offsets (0.04, 0, 0) and (0, 0.04, 0) m (middle mass). Output:
+``payload.md``/``payload.csv`` (success, grasp breaks, final errors per policy x payload; a column
+says whether the payload lies in that policy's training ranges) and ``payload_episodes.csv``.
+``--ablation`` and ``--payload-sweep`` may be combined; neither draws plots.
+
+Errors (:class:`BenchmarkError`, a ValueError; the command exits with ``error: ...``) are raised
+before any episode runs: an unknown policy name (listing the valid ones), a model that does not
+exist, cannot be loaded, or whose spaces do not match its env (naming both shapes), malformed
+options (episodes < 1, a mass <= 0, ...), an action mode a scripted policy does not support.
+
+Parallelism: episodes are split into chunks of at most 10 per policy, run by a
+``concurrent.futures.ProcessPoolExecutor`` of ``--workers`` processes (default ``os.cpu_count()``;
+``spawn`` start method; each worker builds and caches its own env and policy per policy, with
+``torch.set_num_threads(1)``), with a tqdm progress bar over completed episodes. ``--workers 1``
+runs in this process. Results do not depend on the number of workers.
+
+In-process use: :func:`main` (``argv`` list; returns a dict with the summary rows, the episode
+records, the output files and the wall time); :func:`cli` is the ``dualarm-benchmark`` command
+(returns the exit code). The code: this module (command line, the three runs),
+:mod:`dualarm_env.benchmark_episodes` (policies, envs, episodes, worker processes) and
+:mod:`dualarm_env.benchmark_report` (statistics, CSV, Markdown, plots). It never imports the
+trainer (:mod:`dualarm_env.train`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import math
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import learned
+from .benchmark_episodes import (
+    ENV_ID,
+    SCRIPTED,
+    BenchmarkError,
+    _safe_name,
+    env_defaults,
+    make_env,
+    payload_options,
+    resolve_policies,
+    run_episode,
+    run_jobs,
+)
+from .benchmark_report import (
+    EPISODE_FIELDS,
+    METRICS,
+    git_commit,
+    machine,
+    markdown_table,
+    plot_curves,
+    plot_metrics,
+    summarize,
+    summary_fields,
+    wilson_interval,
+    write_csv,
+)
+from .exceptions import DualArmError
+from .io import atomic_write_text, ensure_writable
+from .params import ACTION_MODES
+from .tasks import TASK_PRESETS
+
+__all__ = [
+    "DEFAULT_OUT",
+    "ENV_ID",
+    "EPISODE_FIELDS",
+    "METRICS",
+    "SCRIPTED",
+    "SEED_BASE",
+    "BenchmarkError",
+    "cli",
+    "env_defaults",
+    "git_commit",
+    "machine",
+    "main",
+    "make_env",
+    "payload_options",
+    "run_episode",
+    "summarize",
+    "wilson_interval",
+]
+
+SEED_BASE = 1_000_000
+DEFAULT_OUT = Path("out") / "benchmark"  # relative to the working directory (git ignores /out/ in a clone)
+PROG = "dualarm-benchmark"
+
+
+# ---------------------------------------------------------------------------------------------
+# Command line
+# ---------------------------------------------------------------------------------------------
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog=PROG,
+        description=__doc__.split("\n")[0],
+        epilog="\n\n".join(__doc__.split("\n\n")[1:3]),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    ap.add_argument(
+        "--policies",
+        default=None,
+        help="comma-separated: joint, cartesian, random, shipped learned policies ("
+        + (", ".join(learned.shipped_policies()) or "none installed")
+        + "), or paths to SB3 model zips / run folders (default: all scripted + shipped)",
+    )
+    ap.add_argument("--episodes", type=int, default=100, help="episodes per policy (default: 100)")
+    ap.add_argument(
+        "--seed-base", type=int, default=SEED_BASE, help=f"episode i uses seed SEED_BASE + i (default: {SEED_BASE})"
+    )
+    ap.add_argument(
+        "--action-mode",
+        default=None,
+        choices=ACTION_MODES,
+        help="action mode of the scripted policies (default: joint master, cartesian object, random master)",
+    )
+    ap.add_argument("--task", default="default", choices=tuple(TASK_PRESETS), help="task preset (default: default)")
+    ap.add_argument("--mass", type=float, default=None, help="fixed payload mass [kg] for every episode")
+    ap.add_argument(
+        "--com-offset",
+        type=float,
+        nargs=3,
+        default=None,
+        metavar=("X", "Y", "Z"),
+        help="fixed payload centre-of-mass offset [m] for every episode",
+    )
+    ap.add_argument(
+        "--ablation", action="store_true", help="constraint ablation: projection on (projected) vs off (free)"
+    )
+    ap.add_argument("--payload-sweep", action="store_true", help="held-out payload masses and CoM offsets")
+    ap.add_argument(
+        "--out",
+        type=Path,
+        default=DEFAULT_OUT,
+        help=f"output folder (default: {DEFAULT_OUT}, relative to the working directory; "
+        "git ignores it in a clone). From a clone's root, --out results/benchmark refreshes "
+        "the committed results",
+    )
+    ap.add_argument(
+        "--workers", type=int, default=None, help="worker processes (default: os.cpu_count(); 1 = in-process)"
+    )
+    ap.add_argument("--no-plots", action="store_true", help="skip metrics.png and curves_*.png")
+    return ap
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    """Parse and check the command line; BenchmarkError for a malformed option."""
+    opts = _parser().parse_args(argv)
+    if opts.episodes < 1:
+        raise BenchmarkError(f"--episodes={opts.episodes} is invalid: expected an int >= 1")
+    if opts.seed_base < 0:
+        raise BenchmarkError(f"--seed-base={opts.seed_base} is invalid: expected an int >= 0")
+    if opts.workers is None:
+        opts.workers = os.cpu_count() or 1
+    if opts.workers < 1:
+        raise BenchmarkError(f"--workers={opts.workers} is invalid: expected an int >= 1")
+    if opts.mass is not None and not (math.isfinite(opts.mass) and opts.mass > 0):
+        raise BenchmarkError(f"--mass={opts.mass} is invalid: expected a finite number > 0 [kg]")
+    if opts.com_offset is not None and not all(math.isfinite(c) for c in opts.com_offset):
+        raise BenchmarkError(f"--com-offset={opts.com_offset} is invalid: expected 3 finite numbers [m]")
+    if opts.payload_sweep and (opts.mass is not None or opts.com_offset is not None):
+        raise BenchmarkError("--mass/--com-offset cannot be combined with --payload-sweep (it sets the payloads)")
+    if opts.ablation and opts.action_mode:
+        raise BenchmarkError("--action-mode cannot be combined with --ablation (it runs projected and free)")
+    return opts
+
+
+def _fixed_payload(opts) -> dict | None:
+    if opts.mass is None and opts.com_offset is None:
+        return None
+    return {"mass": opts.mass, "com_offset": opts.com_offset}
+
+
+def _header(opts, seeds, extra: str = "", payload: str | None = None) -> str:
+    date = _dt.datetime.now().isoformat(timespec="seconds")
+    if payload is not None:
+        pass
+    elif opts.mass is not None or opts.com_offset is not None:
+        payload = (
+            f"fixed payload mass {opts.mass if opts.mass is not None else 'random'} kg, CoM offset "
+            f"{list(opts.com_offset) if opts.com_offset is not None else 'random'} m"
+        )
+    else:
+        d = env_defaults()
+        payload = (
+            f"random payload (mass U{tuple(d['object_mass_range'])} kg, CoM offset U(+-{d['com_offset_range']})^3 m)"
+        )
+    return (
+        f"{ENV_ID} benchmark, {date}, commit {git_commit()}, machine: {machine()}; {len(seeds)} episodes per "
+        f"policy, task {opts.task!r}, seeds {seeds[0]}..{seeds[-1]} (seed base {opts.seed_base}), "
+        f"{payload}{extra}."
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# main
+# ---------------------------------------------------------------------------------------------
+def _policy_names(opts, notes: list[str]) -> list[str]:
+    if opts.policies is not None:
+        return opts.policies.split(",")
+    shipped = learned.shipped_policies()
+    if not shipped:
+        notes.append(
+            f"note: no shipped learned policies in {learned.POLICY_DIR} (no <name>/model.zip): "
+            "benchmarking the scripted policies only"
+        )
+    return ["joint", "cartesian", *shipped, "random"]
+
+
+def _run_benchmark(
+    specs: list[dict], seeds: list[int], opts, out: Path, result: dict, com_warning: str | None, t0: float
+) -> None:
+    """The main run: every policy on every seed; summary.md/.csv, episodes.csv, plots."""
+    for s in specs:
+        s["payload"] = _fixed_payload(opts)
+    records, traces = run_jobs(specs, seeds, opts.workers, trace=not opts.no_plots)
+    rows = [
+        summarize(
+            [r for r in records if r["policy"] == s["name"]],
+            policy=s["name"],
+            action_mode=s["env_kwargs"]["action_mode"],
+        )
+        for s in specs
+    ]
+    lead = [("policy", "policy"), ("action_mode", "action mode")]
+    wall = time.time() - t0
+    text = "\n".join(
+        [
+            _header(opts, seeds, f"; wall time {wall:.1f} s with {opts.workers} worker(s)"),
+            "",
+            *([f"**Warning**: {com_warning}", ""] if com_warning else []),
+            markdown_table(rows, lead),
+            "",
+        ]
+    )
+    print(text)
+    files = [atomic_write_text(out / "summary.md", text)]
+    files.append(write_csv(out / "summary.csv", rows, summary_fields([k for k, _ in lead])))
+    files.append(write_csv(out / "episodes.csv", records, EPISODE_FIELDS))
+    if not opts.no_plots:
+        files.append(plot_metrics(rows, out / "metrics.png"))
+        for s in specs:
+            if s["key"] in traces:
+                files.append(plot_curves(s["name"], traces[s["key"]], out / f"curves_{_safe_name(s['name'])}.png"))
+    result.update(summary=rows, episodes=records)
+    result["files"] += files
+
+
+def main(argv: list[str] | None = None) -> dict:
+    """Run the benchmark from command-line arguments; return a dict (see the module docstring).
+
+    Keys: ``out`` (folder), ``files`` (written paths), ``summary`` (per-policy rows, also
+    ``summary.csv``), ``episodes`` (records), ``ablation`` / ``payload`` (rows or None),
+    ``notes`` (printed notes), ``wall_time_s``. Raises :class:`BenchmarkError` for bad input.
+    """
+    t0 = time.time()
+    opts = parse_args(sys.argv[1:] if argv is None else list(argv))
+    defaults = env_defaults()
+    base_kwargs = {
+        "task": opts.task,
+        "object_mass_range": tuple(defaults["object_mass_range"]),
+        "com_offset_range": float(defaults["com_offset_range"]),
+    }
+    seeds = [opts.seed_base + i for i in range(opts.episodes)]
+    notes: list[str] = []
+    specs = resolve_policies(_policy_names(opts, notes), opts, base_kwargs)
+    if opts.ablation:
+        ab_specs = _ablation_specs(specs, explicit=opts.policies is not None, notes=notes)
+    com_warning = None
+    if opts.com_offset is not None and any(c != 0 for c in opts.com_offset):
+        com_warning = com_offset_ignored_note(tuple(opts.com_offset))
+        if com_warning:
+            notes.append("warning: " + com_warning)
+    for n in notes:
+        print(n, flush=True)
+    out = ensure_writable(opts.out, "--out")  # before any episode: a bad folder fails now
+    result: dict[str, Any] = {
+        "out": out,
+        "files": [],
+        "summary": None,
+        "episodes": None,
+        "ablation": None,
+        "payload": None,
+        "notes": notes,
+    }
+    if opts.ablation:
+        _run_ablation(ab_specs, seeds, opts, out, result)
+    if opts.payload_sweep:
+        _run_payload_sweep(specs, seeds, opts, out, result)
+    if not (opts.ablation or opts.payload_sweep):
+        _run_benchmark(specs, seeds, opts, out, result, com_warning, t0)
+    result["wall_time_s"] = time.time() - t0
+    print(f"Wrote {', '.join(str(p) for p in result['files'])} ({result['wall_time_s']:.1f} s)", flush=True)
+    return result
+
+
+def cli(argv: list[str] | None = None) -> int:
+    """The ``dualarm-benchmark`` command: :func:`main`, bad input reported as ``error: ...`` (exit code 1)."""
+    try:
+        main(argv)
+    except DualArmError as exc:  # BenchmarkError, OutputError, a config or model that cannot be read
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    except SystemExit as exc:  # --help (0), usage errors (2)
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+    return 0
+
+
+# ---------------------------------------------------------------------------------------------
+# Ablation and payload sweep
+# ---------------------------------------------------------------------------------------------
+def _ablation_specs(specs: list[dict], explicit: bool, notes: list[str]) -> list[dict]:
+    """Each 12-D-capable policy in projected and free mode."""
+    out = []
+    for s in specs:
+        if s["kind"] == "scripted":
+            ok = s["scripted"] in ("joint", "random")
+        else:
+            ok = s["n_act"] == 12
+        if not ok:
+            why = (
+                f"{s['name']!r} commands a {s['n_act']}-D action ({s['env_kwargs']['action_mode']} mode); "
+                "the ablation needs a 12-D both-arm joint-rate command (joint, random, or a policy trained "
+                "in projected/free mode)"
+            )
+            if explicit:
+                raise BenchmarkError("--ablation: " + why)
+            notes.append("note: ablation skips " + why)
+            continue
+        for mode in ("projected", "free"):
+            kw = {**s["env_kwargs"], "action_mode": mode}
+            plan = "projected" if s["kind"] == "scripted" and s["scripted"] == "joint" else mode
+            out.append(
+                dict(s, key=f"{s['name']}/{mode}", env_kwargs=kw, plan_mode=plan, labels=dict(mode=mode), payload=None)
+            )
+    if not out:
+        raise BenchmarkError(
+            "--ablation: none of the policies can run with a 12-D action (use joint, random, "
+            "or a policy trained in projected/free mode)"
+        )
+    return out
+
+
+ABLATION_METRICS = tuple(
+    m for m in METRICS if m[0] in ("peak_internal_force", "mean_internal_force", "final_pos_error", "time_to_success")
+)
+
+
+def _run_ablation(specs: list[dict], seeds: list[int], opts, out: Path, result: dict) -> None:
+    for s in specs:
+        s["payload"] = _fixed_payload(opts)
+    records, _ = run_jobs(specs, seeds, opts.workers, desc="ablation")
+    rows = []
+    for s in specs:
+        recs = [r for r in records if r["policy"] == s["name"] and r["mode"] == s["labels"]["mode"]]
+        row = summarize(
+            recs,
+            policy=s["name"],
+            mode=s["labels"]["mode"],
+            projection="on" if s["labels"]["mode"] == "projected" else "off",
+        )
+        row["physics_errors"] = sum(r["physics_error"] is not None for r in recs)
+        rows.append(row)
+    lead = [("policy", "policy"), ("mode", "action mode"), ("projection", "projection")]
+    text = "\n".join(
+        [
+            _header(
+                opts,
+                seeds,
+                "; constraint ablation: the same commands with the closed-chain projection on "
+                "(projected) and off (free)",
+            ),
+            "",
+            markdown_table(rows, lead, ABLATION_METRICS),
+            "",
+            "Physics errors (episodes truncated by a MuJoCo warning): "
+            + ", ".join(f"{r['policy']}/{r['mode']} {r['physics_errors']}" for r in rows)
+            + ".",
+            "",
+        ]
+    )
+    print(text)
+    atomic_write_text(out / "ablation.md", text)
+    fields = summary_fields([k for k, _ in lead], ABLATION_METRICS) + ["physics_errors"]
+    result["files"] += [
+        out / "ablation.md",
+        write_csv(out / "ablation.csv", rows, fields),
+        write_csv(out / "ablation_episodes.csv", records, ("policy", "mode", *EPISODE_FIELDS[1:], "physics_error")),
+    ]
+    result["ablation"] = rows
+    result["ablation_episodes"] = records
+
+
+def com_offset_ignored_note(offset=(0.04, 0.0, 0.0)) -> str | None:
+    """A warning if the env's ``reset(options=dict(com_offset=...))`` does not move the payload's CoM.
+
+    Checked on the simulator: after the reset the object's CoM (``data.xipos``) must sit at its
+    body position plus the rotated offset. (MuJoCo skips ``body_ipos`` for bodies compiled with
+    ``body_sameframe`` set, which an env that only writes ``body_ipos`` would miss.)
+    """
+    import mujoco
+
+    env = make_env({}, 10)
+    try:
+        env.reset(seed=0, options=dict(object_mass=0.4, com_offset=np.asarray(offset, float)))
+        u: Any = env.unwrapped
+        m, d = u.model, u.data
+        b = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "object")
+        moved = float(np.linalg.norm(d.xipos[b] - d.xpos[b]))
+    finally:
+        env.close()
+    if abs(moved - float(np.linalg.norm(offset))) < 1e-6:
+        return None
+    return (
+        f"the env ignores the CoM offset: after reset(options=dict(com_offset={list(offset)})) the object's "
+        f"centre of mass is {moved:.3g} m from its body origin, not {float(np.linalg.norm(offset)):.3g} m "
+        "(dualarm_env sets model.body_ipos, but the object body has body_sameframe set, so MuJoCo never "
+        "reads it); the CoM-offset payloads below therefore behave like the reference payload"
+    )
+
+
+def payload_conditions() -> list[dict]:
+    """The sweep's payloads; training ranges from the env defaults (see the module docstring)."""
+    d = env_defaults()
+    lo, hi = (float(v) for v in d["object_mass_range"])
+    mid = 0.5 * (lo + hi)
+    zero = (0.0, 0.0, 0.0)
+    conds = [dict(label="reference", mass=mid, com_offset=zero)]
+    conds += [dict(label=f"mass {m:g} kg", mass=m, com_offset=zero) for m in (0.2, 0.6, 0.8)]
+    conds += [
+        dict(label=f"CoM ({c[0]:g}, {c[1]:g}, {c[2]:g}) m", mass=mid, com_offset=c)
+        for c in ((0.04, 0.0, 0.0), (0.0, 0.04, 0.0))
+    ]
+    return conds
+
+
+PAYLOAD_METRICS = tuple(
+    m for m in METRICS if m[0] in ("final_pos_error", "final_rot_error", "time_to_success", "peak_internal_force")
+)
+
+
+def _run_payload_sweep(specs: list[dict], seeds: list[int], opts, out: Path, result: dict) -> None:
+    conds = payload_conditions()
+    com_warning = com_offset_ignored_note()
+    if com_warning:
+        result["notes"].append("warning: " + com_warning)
+        print("warning: " + com_warning, flush=True)
+    jobs = []
+    for s in specs:
+        for c in conds:
+            jobs.append(
+                {
+                    **s,
+                    "key": f"{s['name']}/{c['label']}",
+                    "payload": {"mass": c["mass"], "com_offset": c["com_offset"]},
+                    "labels": {"payload": c["label"]},
+                }
+            )
+    records, _ = run_jobs(jobs, seeds, opts.workers, desc="payload sweep")
+    rows = []
+    for j in jobs:
+        recs = [r for r in records if r["policy"] == j["name"] and r["payload"] == j["labels"]["payload"]]
+        tr = j["train_ranges"]
+        mass, com = j["payload"]["mass"], np.asarray(j["payload"]["com_offset"])
+        lo, hi = tr["object_mass_range"]
+        inside = lo <= mass <= hi and bool(np.all(np.abs(com) <= tr["com_offset_range"]))
+        rows.append(
+            summarize(
+                recs,
+                policy=j["name"],
+                payload=j["labels"]["payload"],
+                mass=mass,
+                com_offset=tuple(float(x) for x in com),
+                in_training_range=inside,
+            )
+        )
+    lead = [
+        ("policy", "policy"),
+        ("payload", "payload"),
+        ("mass", "mass [kg]"),
+        ("com_offset", "CoM offset [m]"),
+        ("in_training_range", "in training range"),
+    ]
+    d = env_defaults()
+    text = "\n".join(
+        [
+            _header(
+                opts,
+                seeds,
+                payload=f"payload sweep (training ranges: mass U{tuple(d['object_mass_range'])} kg, "
+                f"CoM offset U(+-{d['com_offset_range']})^3 m; every payload gets the same start/goal poses)",
+            ),
+            "",
+            *([f"**Warning**: {com_warning}", ""] if com_warning else []),
+            markdown_table(rows, lead, PAYLOAD_METRICS),
+            "",
+        ]
+    )
+    print(text)
+    atomic_write_text(out / "payload.md", text)
+    fields = summary_fields([k for k, _ in lead], PAYLOAD_METRICS)
+    result["files"] += [
+        out / "payload.md",
+        write_csv(out / "payload.csv", rows, fields),
+        write_csv(out / "payload_episodes.csv", records, ("policy", "payload") + EPISODE_FIELDS[1:]),
+    ]
+    result["payload"] = rows
+    result["payload_episodes"] = records
+
+
+if __name__ == "__main__":
+    raise SystemExit(cli())

@@ -1,0 +1,179 @@
+"""The parameters of ``DualArmCarry-v0``: one frozen, validated dataclass.
+
+Precedence, everywhere: the defaults below < an env preset (``config=``, a shipped name such as
+``"hard"`` or a YAML path) < explicit keyword arguments. ``EnvParams.build(config, **overrides)``
+applies it; the env keeps the result as ``env.params`` and exposes each field as a read-only
+attribute (``env.closure_gain``): parameters are fixed at construction, and assigning one
+raises ``AttributeError``. Make a new env, e.g. ``DualArmCarryEnv(**{**asdict(env.params), "closure_gain": 5})``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .exceptions import InvalidInput
+
+__all__ = ["EnvParams", "ACTION_MODES", "PARAM_NAMES", "PAYLOAD_MASS_LIMITS", "COM_OFFSET_LIMIT", "PHYSICS_TIMESTEP"]
+
+ACTION_MODES = ("master", "object", "projected", "free")
+PHYSICS_TIMESTEP = 0.001  # [s], the scene's <option timestep> (a test holds the two together)
+# The payloads the model supports [kg], and the largest centre-of-mass offset per axis [m]. Beyond
+# them the servos (torque limits 20 / 12 / 6 N m) cannot hold the bar: from about 1 kg random
+# actions break the grasp, and a break can then blow the simulation up; from about 2 kg the arms
+# already sag out of control while settling at reset (measured: docs/details.md, "Payload range").
+PAYLOAD_MASS_LIMITS = (0.01, 1.0)
+COM_OFFSET_LIMIT = 0.04
+
+
+def _p(default: Any, doc: str):
+    return field(default=default, metadata={"doc": doc})
+
+
+@dataclass(frozen=True)
+class EnvParams:
+    """Every argument of :class:`~dualarm_env.env.DualArmCarryEnv` except rendering and ``config``."""
+
+    action_mode: str = _p("master", 'one of "master", "object", "projected", "free"')
+    task: str = _p("default", 'task preset name ("default", "hard")')
+    frame_skip: int = _p(20, "physics steps (1 ms each) per control step")
+    max_joint_speed: float = _p(1.0, "joint rate at action 1 [rad/s]")
+    max_object_speed: float = _p(0.15, 'object speed at action 1, "object" mode [m/s]')
+    max_object_angular_speed: float = _p(0.5, 'object angular speed at action 1, "object" mode [rad/s]')
+    closure_gain: float = _p(10.0, "grasp-error feedback gain k [1/s]")
+    action_smoothing: float = _p(0.0, "low-pass coefficient b of the action, in [0, 1); 0 = off")
+    pos_weight: float = _p(5.0, "weight of the position error term [per m]")
+    rot_weight: float = _p(1.0, "weight of the orientation error term [per rad]")
+    success_weight: float = _p(10.0, "success bonus")
+    action_rate_weight: float = _p(0.05, "weight of the action-rate term")
+    joint_jerk_weight: float = _p(2e-8, "weight of the joint-jerk term [per (rad/s^3)^2]")
+    internal_force_weight: float = _p(0.01, "weight of the internal-force term [per N]")
+    drop_weight: float = _p(50.0, "penalty when a grasp breaks")
+    success_pos_tol: float = _p(0.01, "success position tolerance [m]")
+    success_rot_tol_deg: float = _p(5.0, "success orientation tolerance [deg]")
+    terminate_on_success: bool = _p(True, "end the episode on success")
+    terminate_on_grasp_break: bool = _p(True, "end the episode when a grasp breaks (off: carry on with the other hand)")
+    grip_force_limit: float = _p(30.0, "grasp force that breaks a hand's grasp [N]")
+    grip_torque_limit: float = _p(3.0, "grasp torque that breaks a hand's grasp [N m]")
+    object_mass_range: tuple[float, float] = _p((0.3, 0.5), "payload mass range [kg]")
+    com_offset_range: float = _p(0.02, "payload centre-of-mass offset half range [m]")
+    max_episode_steps: int | None = _p(
+        None,
+        "horizon of the elapsed-time observation [steps]; None: the TimeLimit's under gymnasium.make, else 250",
+    )
+
+    def __post_init__(self) -> None:
+        if isinstance(self.object_mass_range, list):  # YAML has no tuples
+            object.__setattr__(self, "object_mass_range", tuple(self.object_mass_range))
+        _validate(self)
+        object.__setattr__(self, "object_mass_range", tuple(float(v) for v in self.object_mass_range))
+        object.__setattr__(self, "frame_skip", int(self.frame_skip))
+        if self.max_episode_steps is not None:
+            object.__setattr__(self, "max_episode_steps", int(self.max_episode_steps))
+        object.__setattr__(self, "terminate_on_success", bool(self.terminate_on_success))
+        object.__setattr__(self, "terminate_on_grasp_break", bool(self.terminate_on_grasp_break))
+
+    @classmethod
+    def build(cls, config: str | Path | None = None, **overrides: Any) -> EnvParams:
+        """Defaults < the preset ``config`` (shipped name or YAML path) < ``overrides``."""
+        from .config import load_env_config
+
+        unknown = sorted(set(overrides) - set(PARAM_NAMES))
+        if unknown:
+            raise InvalidInput(
+                f"unknown DualArmCarryEnv argument(s) {unknown}; allowed: {sorted(PARAM_NAMES)} "
+                "and config, render_mode, width, height, camera_name"
+            )
+        values: dict[str, Any] = {}
+        source = None
+        if config is not None:
+            values, source = load_env_config(config, allowed=set(PARAM_NAMES))
+        values.update(overrides)
+        try:
+            return cls(**values)
+        except InvalidInput as exc:
+            if source is not None and any(k in str(exc) for k in values if k not in overrides):
+                raise InvalidInput(f"{exc} (from env config {str(source)!r})") from exc
+            raise
+
+    def as_dict(self) -> dict[str, Any]:
+        """The parameters as plain YAML-able data (tuples as lists)."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
+
+
+PARAM_NAMES: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(EnvParams))
+
+
+def _finite_number(x: Any) -> bool:
+    return isinstance(x, (int, float, np.floating, np.integer)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _validate(p: EnvParams) -> None:
+    from .tasks import TASK_PRESETS
+
+    def need(cond: bool, key: str, expected: str) -> None:
+        if not cond:
+            raise InvalidInput(f"{key}={getattr(p, key)!r} is invalid: expected {expected}")
+
+    need(p.action_mode in ACTION_MODES, "action_mode", f"one of {ACTION_MODES}")
+    need(isinstance(p.task, str) and p.task in TASK_PRESETS, "task", f"one of {tuple(TASK_PRESETS)}")
+    need(_is_int(p.frame_skip) and p.frame_skip >= 1, "frame_skip", "an int >= 1")
+    for key in (
+        "max_joint_speed",
+        "max_object_speed",
+        "max_object_angular_speed",
+        "success_pos_tol",
+        "success_rot_tol_deg",
+        "grip_force_limit",
+        "grip_torque_limit",
+    ):
+        need(_finite_number(getattr(p, key)) and getattr(p, key) > 0, key, "a finite number > 0")
+    for key in (
+        "closure_gain",
+        "pos_weight",
+        "rot_weight",
+        "success_weight",
+        "action_rate_weight",
+        "joint_jerk_weight",
+        "internal_force_weight",
+        "drop_weight",
+        "com_offset_range",
+    ):
+        need(_finite_number(getattr(p, key)) and getattr(p, key) >= 0, key, "a finite number >= 0")
+    need(_finite_number(p.action_smoothing) and 0 <= p.action_smoothing < 1, "action_smoothing", "a number in [0, 1)")
+    mr = p.object_mass_range
+    need(
+        isinstance(mr, tuple) and len(mr) == 2 and all(_finite_number(v) for v in mr) and 0 < mr[0] <= mr[1],
+        "object_mass_range",
+        "(low, high) with 0 < low <= high [kg]",
+    )
+    need(
+        p.max_episode_steps is None or (_is_int(p.max_episode_steps) and p.max_episode_steps >= 1),
+        "max_episode_steps",
+        "None or an int >= 1",
+    )
+    for key in ("terminate_on_success", "terminate_on_grasp_break"):
+        need(isinstance(getattr(p, key), (bool, np.bool_)), key, "a bool")
+    lo, hi = PAYLOAD_MASS_LIMITS
+    need(lo <= mr[0] and mr[1] <= hi, "object_mass_range", f"a range within the supported payloads [{lo}, {hi}] kg")
+    need(
+        p.com_offset_range <= COM_OFFSET_LIMIT,
+        "com_offset_range",
+        f"at most {COM_OFFSET_LIMIT} m (the supported centre-of-mass offset per axis)",
+    )
+    dt = p.frame_skip * PHYSICS_TIMESTEP
+    need(
+        p.closure_gain * dt <= 1.0,
+        "closure_gain",
+        f"at most 1 / dt = {1.0 / dt:g} 1/s for frame_skip={p.frame_skip} (the feedback may remove at "
+        "most the whole grasp error in one control step; beyond it the loop overshoots, beyond 2 / dt it diverges)",
+    )
+
+
+def _is_int(x: Any) -> bool:
+    return isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_))
