@@ -246,6 +246,8 @@ class DualArmCarryEnv(MujocoEnv):
             camera_id=camera_id,
         )
         self._check_camera(camera_name, camera_id)
+        self._camera_index = camera_id if camera_id is not None else self.model.camera(camera_name).id
+        self._human_ready = False
         self.metadata = {**type(self).metadata, "render_fps": int(np.round(1.0 / self.dt))}
         self.action_space = spaces.Box(-1.0, 1.0, shape=(self._n_act,), dtype=np.float32)
         default_horizon = _DEFAULT_HORIZON if self.params.max_episode_steps is None else self.params.max_episode_steps
@@ -269,6 +271,13 @@ class DualArmCarryEnv(MujocoEnv):
             raise InvalidInput(
                 "render() needs a render mode: make the env with render_mode='rgb_array', 'depth_array' or 'human'"
             )
+        if self.render_mode == "human" and not self._human_ready:
+            # The window opens on the env's camera (default "front"), without Gymnasium's menu overlay.
+            viewer = self.mujoco_renderer._get_viewer("human")
+            viewer._hide_menu = True
+            viewer.cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+            viewer.cam.fixedcamid = self._camera_index
+            self._human_ready = True
         return super().render()
 
     @property

@@ -4,6 +4,7 @@ file about its pipeline and its specification)."""
 from __future__ import annotations
 
 import math
+import os
 
 import mujoco
 import numpy as np
@@ -33,6 +34,11 @@ def validate_render(render_mode, width, height, camera_name, camera_id) -> None:
     if render_mode not in (None, "human", "rgb_array", "depth_array"):
         raise InvalidInput(
             f"render_mode={render_mode!r} is invalid: expected None, 'human', 'rgb_array' or 'depth_array'"
+        )
+    if render_mode == "human" and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise InvalidInput(
+            "render_mode='human' needs a display, and neither DISPLAY nor WAYLAND_DISPLAY is set: use "
+            "render_mode='rgb_array' (videos: dualarm-video), or run under a virtual display (xvfb-run)"
         )
     for key, value in (("width", width), ("height", height)):
         if not _is_int(value) or not 1 <= value <= MAX_RENDER_SIZE:

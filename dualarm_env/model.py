@@ -214,6 +214,20 @@ def robot_xml() -> str:
 """
 
 
+# The "overview" camera: from the front left, above the task region, looking at the point between
+# the torso and the task centre so that both arms, the bar and the goal box fill the frame.
+OVERVIEW_CAMERA = {"pos": (0.82, -0.52, 0.66), "target": (0.2, 0.0, 0.3)}
+
+
+def _look_at(pos, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """MJCF ``xyaxes`` (camera x and y axes, 6 numbers) of a camera at ``pos`` looking at ``target``."""
+    pos, target, up = (np.asarray(v, float) for v in (pos, target, up))
+    forward = (target - pos) / np.linalg.norm(target - pos)
+    x = np.cross(forward, up)
+    x /= np.linalg.norm(x)
+    return np.round(np.concatenate([x, np.cross(x, forward)]), 4)
+
+
 def scene_xml() -> str:
     """The scene file (``scene.xml``) as text; it includes ``dualarm.xml``."""
     hs = OBJECT["half_size"]
@@ -233,15 +247,18 @@ def scene_xml() -> str:
     <global azimuth="150" elevation="-20" offwidth="640" offheight="480"/>
   </visual>
 
+  <!-- Rendering cost: no shadows and no floor reflection (software OpenGL renders ~4x faster). -->
   <asset>
+    <texture type="skybox" builtin="gradient" rgb1="0.55 0.65 0.75" rgb2="0.15 0.2 0.25" width="32" height="512"/>
     <texture type="2d" name="groundplane" builtin="checker" mark="edge" rgb1="0.2 0.3 0.4" rgb2="0.1 0.2 0.3" markrgb="0.8 0.8 0.8" width="300" height="300"/>
-    <material name="groundplane" texture="groundplane" texuniform="true" texrepeat="5 5" reflectance="0.2"/>
+    <material name="groundplane" texture="groundplane" texuniform="true" texrepeat="5 5" reflectance="0"/>
   </asset>
 
   <worldbody>
-    <light pos="0.3 0 1.5" dir="0 0 -1" directional="true"/>
+    <light pos="0.3 0 1.5" dir="0 0 -1" directional="true" castshadow="false"/>
     <geom name="floor" size="0 0 0.05" type="plane" material="groundplane"/>
     <camera name="front" pos="1.1 -0.6 0.8" xyaxes="0.48 0.88 0 -0.3 0.16 0.94"/>
+    <camera name="overview" pos="{_fmt(OVERVIEW_CAMERA["pos"])}" xyaxes="{_fmt(_look_at(OVERVIEW_CAMERA["pos"], OVERVIEW_CAMERA["target"]))}"/>
     <body name="object" pos="{_fmt(obj_pos)}">
       <freejoint name="object"/>
       <geom name="object" type="box" size="{_fmt(hs)}" mass="{OBJECT["mass"]!r}" rgba="0.85 0.45 0.15 1"/>

@@ -13,6 +13,7 @@ Measured, all in one run on one machine:
   ``nstep=20`` alone, replaying the controls the env produced, so both integrate the same
   motion) and the ratio; the projection's cost per step; reset time;
 * Gymnasium's ``Pusher-v5`` steps per second, for reference;
+* ``render()`` frames per second (rgb_array, 480 x 480) from both cameras, next to Pusher-v5's;
 * ``gymnasium.make_vec`` sync/async throughput for 1, 2 and 4 envs (total steps per second);
 * resident memory growth over 200k env steps (``--quick``: 20k).
 """
@@ -153,6 +154,36 @@ def pusher_row(n_steps: int) -> tuple[str, float]:
     return ("Gymnasium Pusher-v5 steps/s (reference)", n_steps / (time.perf_counter() - t))
 
 
+def render_rows(n_frames: int, size: int = 480) -> list[tuple[str, float]]:
+    """Frames per second of ``render()`` (rgb_array, ``size`` x ``size``): both cameras of the
+    scene and Pusher-v5 at the same size, alternated, best of three runs each."""
+
+    def fps(env) -> float:
+        env.reset(seed=0)
+        env.render()  # the first frame creates the GL context and buffers
+        t = time.perf_counter()
+        for _ in range(n_frames):
+            env.render()
+        return n_frames / (time.perf_counter() - t)
+
+    envs = {
+        f"DualArmCarry-v0 render, camera {cam!r} ({size}x{size}) [frames/s]": gym.make(
+            "DualArmCarry-v0", render_mode="rgb_array", width=size, height=size, camera_name=cam
+        )
+        for cam in ("front", "overview")
+    }
+    envs[f"Gymnasium Pusher-v5 render ({size}x{size}) [frames/s]"] = gym.make(
+        "Pusher-v5", render_mode="rgb_array", width=size, height=size
+    )
+    best = dict.fromkeys(envs, 0.0)
+    for _ in range(3):
+        for name, env in envs.items():
+            best[name] = max(best[name], fps(env))
+    for env in envs.values():
+        env.close()
+    return list(best.items())
+
+
 def vector_rows(n_steps: int) -> list[tuple[str, float]]:
     rows = []
     for mode in ("sync", "async"):
@@ -201,6 +232,7 @@ def main(argv=None) -> str:
     rows = kinematics_rows(int(5000 * scale))
     rows += env_rows(int(5000 * scale))
     rows.append(pusher_row(int(5000 * scale)))
+    rows += render_rows(int(60 * scale) or 5)
     rows += vector_rows(int(4000 * scale))
     rows.append(memory_row(int(200_000 * scale)))
     lines = [

@@ -9,15 +9,18 @@
     <global azimuth="150" elevation="-20" offwidth="640" offheight="480"/>
   </visual>
 
+  <!-- Rendering cost: no shadows and no floor reflection (software OpenGL renders ~4x faster). -->
   <asset>
+    <texture type="skybox" builtin="gradient" rgb1="0.55 0.65 0.75" rgb2="0.15 0.2 0.25" width="32" height="512"/>
     <texture type="2d" name="groundplane" builtin="checker" mark="edge" rgb1="0.2 0.3 0.4" rgb2="0.1 0.2 0.3" markrgb="0.8 0.8 0.8" width="300" height="300"/>
-    <material name="groundplane" texture="groundplane" texuniform="true" texrepeat="5 5" reflectance="0.2"/>
+    <material name="groundplane" texture="groundplane" texuniform="true" texrepeat="5 5" reflectance="0"/>
   </asset>
 
   <worldbody>
-    <light pos="0.3 0 1.5" dir="0 0 -1" directional="true"/>
+    <light pos="0.3 0 1.5" dir="0 0 -1" directional="true" castshadow="false"/>
     <geom name="floor" size="0 0 0.05" type="plane" material="groundplane"/>
     <camera name="front" pos="1.1 -0.6 0.8" xyaxes="0.48 0.88 0 -0.3 0.16 0.94"/>
+    <camera name="overview" pos="0.82 -0.52 0.66" xyaxes="0.6426 0.7662 0 -0.3114 0.2612 0.9137"/>
     <body name="object" pos="0.38 0 0.32">
       <freejoint name="object"/>
       <geom name="object" type="box" size="0.03 0.08 0.03" mass="0.4" rgba="0.85 0.45 0.15 1"/>
