@@ -8,6 +8,7 @@ bottom. Argument checks and pose helpers live in :mod:`dualarm_env.env_checks`.)
 from __future__ import annotations
 
 import math
+from collections import deque
 from pathlib import Path
 from typing import Any
 
@@ -124,11 +125,12 @@ class DualArmCarryEnv(MujocoEnv):
     |---|---|
     | ``pos`` | ``-pos_weight * |p_goal - p_obj|`` [per m] |
     | ``rot`` | ``-rot_weight * angle(R_goal R_obj^T)`` [per rad] |
-    | ``success`` | ``+success_weight`` on a step that meets the success tolerances |
+    | ``success`` | ``+success_weight`` on a success step (see Episode End) |
     | ``action_rate`` | ``-action_rate_weight * |a_t - a_{t-1}|^2`` (the agent's clipped actions; ``a_0 = 0``) |
     | ``joint_jerk`` | ``-joint_jerk_weight * mean(jerk^2)``, jerk [rad/s^3] of the measured joint angles by third differences at the control rate |
     | ``internal_force`` | ``-internal_force_weight * |f_int|`` [per N] |
     | ``drop`` | ``-drop_weight`` on the step a grasp breaks |
+    | ``collision`` | ``-collision_weight`` on a step that ends with a self-collision |
 
     ## Starting State
     The bar's start and goal poses are drawn uniformly from the task preset's table of 2048
@@ -146,9 +148,30 @@ class DualArmCarryEnv(MujocoEnv):
     by both arms, checked by IK), ``object_mass`` [kg] and ``com_offset`` (3,) [m] within the
     supported payloads (0.01 to 1.0 kg, at most 0.04 m per axis; ``params.PAYLOAD_MASS_LIMITS``).
 
+    ## The imperfect robot (off by default; ``config="realistic"`` turns on a realistic set)
+    Encoder noise and bias (``joint_noise_std``, ``joint_bias_std``) and the observation delay
+    change only what the agent observes (the joint angles entries, then the whole observation);
+    the reward, ``info`` and the success test use the simulated state. ``action_latency`` delays
+    the (smoothed) command on its way to the servos; ``actuator_gain_spread`` and
+    ``damping_spread`` change the servos' kp, kv and the joint damping per episode (the
+    velocity feed-forward keeps the nominal ratio kv / kp, as a controller tuned for the nominal
+    robot would); ``object_friction_range`` draws the bar's friction. Every draw comes from the
+    env's seeded RNG at reset (per-step noise during steps): the same seed gives the same episode,
+    bitwise, and a knob that is off draws nothing.
+
     ## Episode End
-    Terminates on success (if ``terminate_on_success``) — bar within ``success_pos_tol`` [m] and
-    ``success_rot_tol_deg`` [deg] of the goal with both grasps intact — or when a grasp breaks:
+    Success (``success_criterion="rest"``, the default): the bar within ``success_pos_tol`` [m]
+    and ``success_rot_tol_deg`` [deg] of the goal with both grasps intact, *and* at rest (linear
+    speed below ``rest_linear_speed`` [m/s], angular below ``rest_angular_speed`` [rad/s]) at the
+    end of ``ceil(rest_dwell / dt)`` consecutive control steps (0.1 s = 5 steps). With
+    ``"pass_through"`` the first step in tolerance counts, moving or not (the criterion before
+    v0.2, for comparison). Terminates on success (if ``terminate_on_success``), on a
+    self-collision (if ``terminate_on_collision``, the default: a real arm would be damaged, and
+    the episode's end makes the constraint one a policy cannot trade against reward; the
+    ``collision`` penalty matches ``drop`` so that ending early never pays) — a contact, at the end of
+    a control step, between two robot bodies or the robot and the bar, other than the pairs that
+    touch by design (``model.collision_exclusions()``: each shoulder in the torso, the links that
+    meet inside a joint housing, each hand with its end of the bar) — or when a grasp breaks:
     a hand's grasp force exceeds ``grip_force_limit`` [N] or its torque ``grip_torque_limit``
     [N m]; that weld is released (with ``terminate_on_grasp_break=False`` the episode goes on
     with the other hand). Truncates on a physics error (MuJoCo warning or non-finite state;
@@ -162,7 +185,10 @@ class DualArmCarryEnv(MujocoEnv):
     the goal; ``grasp_error_pos`` [m] / ``grasp_error_rot`` [rad] (the hands' relative pose against
     its value at reset, measured); ``internal_force`` [N]; ``grasp_force`` (left, right) [N];
     ``grasp_broken`` (bool); ``scale`` (the command's scale factor); ``cond_left``/``cond_right``;
-    ``physics_error`` (None or the reason). ``metadata["mujoco_version"]`` is MuJoCo's version.
+    ``in_tolerance`` (bool: the position and orientation tolerances met, grasps intact);
+    ``object_speed`` [m/s] and ``object_angular_speed`` [rad/s] of the bar; ``dwell`` [s] in
+    tolerance at rest so far; ``collision_count`` and ``collision_depth`` [m] (deepest
+    penetration) of the self-collisions; ``physics_error`` (None or the reason). ``metadata["mujoco_version"]`` is MuJoCo's version.
 
     ## Arguments
     Precedence: the defaults below < the preset ``config`` < explicit keyword arguments. The
@@ -189,14 +215,27 @@ class DualArmCarryEnv(MujocoEnv):
     | joint_jerk_weight | 2e-08 | weight of the joint-jerk term [per (rad/s^3)^2] |
     | internal_force_weight | 0.01 | weight of the internal-force term [per N] |
     | drop_weight | 50.0 | penalty when a grasp breaks |
+    | collision_weight | 50.0 | penalty on a step with a self-collision |
     | success_pos_tol | 0.01 | success position tolerance [m] |
     | success_rot_tol_deg | 5.0 | success orientation tolerance [deg] |
+    | success_criterion | "rest" | "rest" (in tolerance and at rest for rest_dwell) or "pass_through" (in tolerance) |
+    | rest_linear_speed | 0.01 | the bar is at rest below this linear speed [m/s] |
+    | rest_angular_speed | 0.05 | the bar is at rest below this angular speed [rad/s] |
+    | rest_dwell | 0.1 | time the bar must stay in tolerance at rest [s], 0 to 2 |
     | terminate_on_success | True | end the episode on success |
     | terminate_on_grasp_break | True | end the episode when a grasp breaks (off: carry on with the other hand) |
+    | terminate_on_collision | True | end the episode on a self-collision |
     | grip_force_limit | 30.0 | grasp force that breaks a hand's grasp [N] |
     | grip_torque_limit | 3.0 | grasp torque that breaks a hand's grasp [N m] |
     | object_mass_range | (0.3, 0.5) | payload mass range [kg], within the supported [0.01, 1.0] |
     | com_offset_range | 0.02 | payload centre-of-mass offset half range [m], at most 0.04 |
+    | joint_noise_std | 0.0 | encoder noise on the observed joint angles, N(0, std) per step [rad] |
+    | joint_bias_std | 0.0 | encoder bias on the observed joint angles, N(0, std) per joint, drawn at reset [rad] |
+    | observation_delay | 0 | the observation returned is this many control steps old, 0 to 25 |
+    | action_latency | 0 | a command reaches the servos this many control steps late, 0 to 25 |
+    | actuator_gain_spread | 0.0 | servo kp and kv each scaled by U(1 - s, 1 + s) per actuator at reset, s in [0, 0.5] |
+    | damping_spread | 0.0 | joint damping scaled by U(1 - s, 1 + s) per joint at reset, s in [0, 0.5] |
+    | object_friction_range | None | the bar's sliding friction U(low, high) at reset; None: the model's (1.0) |
     | max_episode_steps | None | horizon of the elapsed-time observation [steps]: None takes ``gymnasium.make``'s TimeLimit (``make(..., max_episode_steps=N)``), else 250; give it only for a raw env |
     | render_mode | None | "human", "rgb_array" or "depth_array" |
     | width | 480 | render width [px], 1 to 8192 |
@@ -310,6 +349,7 @@ class DualArmCarryEnv(MujocoEnv):
         self._home_q = m.key_qpos[self._home_key][:12].copy()
         self._obj_qpos = m.jnt_qposadr[name2id(mujoco.mjtObj.mjOBJ_JOINT, "object")]
         self._obj_qvel = m.jnt_dofadr[name2id(mujoco.mjtObj.mjOBJ_JOINT, "object")]
+        self._obj_geom = name2id(mujoco.mjtObj.mjOBJ_GEOM, "object")
         self._nominal_mass = float(m.body_mass[self._obj_body])
         self._nominal_inertia = m.body_inertia[self._obj_body].copy()
         self._nominal_ipos = m.body_ipos[self._obj_body].copy()
@@ -364,7 +404,30 @@ class DualArmCarryEnv(MujocoEnv):
         self._rel0_p = np.zeros(3)
         self._warn0 = 0
         self._needs_reset = "call reset() before step()"
+        self._setup_contacts_and_imperfections()
         self._bind_views()
+
+    def _setup_contacts_and_imperfections(self) -> None:
+        """Self-collision bookkeeping and the nominal values the per-episode spreads scale."""
+        m, p = self.model, self._p
+        robot = {"torso"} | {f"{s}/link{i}" for s in ("left", "right") for i in range(1, 7)}
+        # geoms whose contacts with each other are self-collisions: the robot's and the bar's
+        # (not the floor, not the goal ghost); model.collision_exclusions() lists the pairs that
+        # touch by design and never make contacts
+        self._col_geom = np.array(
+            [m.body(int(m.geom_bodyid[g])).name in robot or g == self._obj_geom for g in range(m.ngeom)]
+        )
+        self._dwell_needed = max(1, math.ceil(p.rest_dwell / self.dt - 1e-9))  # control steps
+        self._rest_criterion = p.success_criterion == "rest"
+        self._kp0 = m.actuator_gainprm[:12, 0].copy()
+        self._bias0 = m.actuator_biasprm[:12, 1:3].copy()
+        self._damping0 = m.dof_damping[:12].copy()
+        self._friction0 = m.geom_friction[self._obj_geom].copy()
+        self._noisy = p.joint_noise_std > 0 or p.joint_bias_std > 0
+        self._bias = np.zeros(12)
+        self._cmd_fifo: deque = deque()
+        self._obs_fifo: deque = deque()
+        self._dwell = 0
 
     # Attributes that are views into MuJoCo's buffers (or into self._jac): pickling would turn
     # them into copies, so they are dropped from the state and bound again on unpickling.
@@ -577,27 +640,39 @@ class DualArmCarryEnv(MujocoEnv):
         a = self._check_action(action)
         b = self._p.action_smoothing
         c = a if b == 0 else b * self._command + (1.0 - b) * a  # the low-pass, when on
-        qd, scale, cond_l, cond_r = self._joint_rates(c)
+        if self._p.action_latency:  # the servos get the command of action_latency steps ago
+            self._cmd_fifo.append(c)
+            qd, scale, cond_l, cond_r = self._joint_rates(self._cmd_fifo.popleft())
+        else:
+            qd, scale, cond_l, cond_r = self._joint_rates(c)
         kernels.advance_reference(self._q_ref, qd, self._dt_ctrl, self._ff, self._ctrl_lo, self._ctrl_hi, self._ctrl)
         mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
         self._elapsed += 1
         obs, finite, n_warn = self._observe(c, a)
         physics_error = self._physics_error(finite, n_warn)
         broke = self._check_grip()  # on a break, obs and info keep the wrench that broke it
-        reward, info = self._get_rew(broke)
+        n_col, depth = self._self_collisions() if self.data.ncon else (0, 0.0)
+        reward, info = self._get_rew(broke, n_col)
         info.update(
             scale=scale,
             cond_left=cond_l,
             cond_right=cond_r,
             grasp_broken=not self._both_ok,
+            collision_count=n_col,
+            collision_depth=depth,
             physics_error=physics_error,
         )
+        if self._noisy or self._p.observation_delay:
+            obs = self._sensor_view(obs)
         self._prev_action = a
         self._command = c
         if self.render_mode == "human":
             self.render()
-        terminated = (broke and self._p.terminate_on_grasp_break) or (
-            info["is_success"] and self._p.terminate_on_success
+        p = self._p
+        terminated = (
+            (broke and p.terminate_on_grasp_break)
+            or (info["is_success"] and p.terminate_on_success)
+            or (n_col > 0 and p.terminate_on_collision)
         )
         if terminated or physics_error is not None:
             self._needs_reset = "the episode has ended (terminated or physics error): call reset() before step()"
@@ -674,10 +749,32 @@ class DualArmCarryEnv(MujocoEnv):
         self._both_ok = self._grasp_ok[0] and self._grasp_ok[1]
         return broke
 
-    def _get_rew(self, broke: bool):
+    def _self_collisions(self) -> tuple[int, float]:
+        """Contacts between robot parts, or the robot and the bar, at the end of the control step:
+        ``(count, deepest penetration [m])``. The floor's contacts are not self-collisions."""
+        col, n, depth = self._col_geom, 0, 0.0
+        for c in self.data.contact[: self.data.ncon]:
+            if col[c.geom1] and col[c.geom2]:
+                n += 1
+                depth = max(depth, -float(c.dist))
+        return n, depth
+
+    def _bar_speeds(self) -> tuple[float, float]:
+        """The bar's linear [m/s] and angular [rad/s] speed (its free joint's velocity)."""
+        o = self._obj_qvel
+        vx, vy, vz, wx, wy, wz = self._qvel[o : o + 6].tolist()
+        return math.sqrt(vx * vx + vy * vy + vz * vz), math.sqrt(wx * wx + wy * wy + wz * wz)
+
+    def _get_rew(self, broke: bool, n_collisions: int = 0):
         m, p = self._m, self._p
         pos_err, rot_err, f_int = m[MEAS_POS_ERR], m[MEAS_ROT_ERR], m[MEAS_F_INT]
-        success = pos_err < p.success_pos_tol and rot_err < self._success_rot_tol and self._both_ok
+        in_tol = pos_err < p.success_pos_tol and rot_err < self._success_rot_tol and self._both_ok
+        v_lin, v_ang = self._bar_speeds()
+        if in_tol and v_lin < p.rest_linear_speed and v_ang < p.rest_angular_speed:
+            self._dwell += 1
+        else:
+            self._dwell = 0
+        success = in_tol and (self._dwell >= self._dwell_needed or not self._rest_criterion)
         # mean squared jerk of the 12 joints (third differences need 3 steps of history)
         jerk_term = -p.joint_jerk_weight * m[MEAS_JERK_SQ] / 12.0 if self._elapsed >= 3 else 0.0
         r_pos = -p.pos_weight * pos_err
@@ -686,7 +783,8 @@ class DualArmCarryEnv(MujocoEnv):
         r_rate = -p.action_rate_weight * m[MEAS_ACTION_RATE]
         r_force = -p.internal_force_weight * abs(f_int)
         r_drop = -p.drop_weight if broke else 0.0
-        reward = r_pos + r_rot + r_success + r_rate + jerk_term + r_force + r_drop
+        r_collision = -p.collision_weight if n_collisions else 0.0
+        reward = r_pos + r_rot + r_success + r_rate + jerk_term + r_force + r_drop + r_collision
         info = {
             "reward_pos": r_pos,
             "reward_rot": r_rot,
@@ -695,7 +793,12 @@ class DualArmCarryEnv(MujocoEnv):
             "reward_joint_jerk": jerk_term,
             "reward_internal_force": r_force,
             "reward_drop": r_drop,
+            "reward_collision": r_collision,
             "is_success": success,
+            "in_tolerance": in_tol,
+            "object_speed": v_lin,
+            "object_angular_speed": v_ang,
+            "dwell": self._dwell * self.dt,
             "pos_error": pos_err,
             "rot_error": rot_err,
             "grasp_error_pos": m[MEAS_GRASP_POS],
@@ -758,6 +861,7 @@ class DualArmCarryEnv(MujocoEnv):
         self._obs_buf[OBS["goal_quat"]] = self._goal_quat
         d.mocap_pos[self._goal_mocap] = self._goal_pos
         d.mocap_quat[self._goal_mocap] = self._goal_quat
+        self._draw_imperfections(rng)
         # Let the arms settle under the payload (0.1 s, servos holding q_start) so an episode
         # does not start with the payload's sag transient.
         mujoco.mj_step(m, d, nstep=_SETTLE_STEPS)
@@ -770,13 +874,55 @@ class DualArmCarryEnv(MujocoEnv):
         # reset's info and the first step report them as a physics error.
         self._warn0 = 0
         self._needs_reset = ""
+        self._dwell = 0
         self._prev_action = np.zeros(self._n_act)
         self._q_hist[:] = d.qpos[:12]
         self._hist_i = 0
         self._elapsed = 0
         self._command = np.zeros(self._n_act)
         obs, _, _ = self._observe(self._command, self._prev_action)
+        self._cmd_fifo = deque(np.zeros(self._n_act) for _ in range(self._p.action_latency))
+        self._obs_fifo = deque()
+        if self._noisy or self._p.observation_delay:
+            for _ in range(self._p.observation_delay):  # until then the delayed view sees the start
+                self._obs_fifo.append(self._noisy_copy(obs))
+            obs = self._sensor_view(obs)
         return obs
+
+    # ------------------------------------------------------------------ the imperfect robot
+    def _draw_imperfections(self, rng) -> None:
+        """Per-episode draws of the sim-to-real knobs, from the env's RNG, only for knobs that
+        are on (so an env with all of them off draws exactly what it did without them)."""
+        m, p = self.model, self._p
+        if p.joint_bias_std > 0:
+            self._bias = rng.normal(0.0, p.joint_bias_std, 12)
+        if p.actuator_gain_spread > 0:
+            k = rng.uniform(1 - p.actuator_gain_spread, 1 + p.actuator_gain_spread, (2, 12))
+            m.actuator_gainprm[:12, 0] = self._kp0 * k[0]
+            m.actuator_biasprm[:12, 1] = self._bias0[:, 0] * k[0]
+            m.actuator_biasprm[:12, 2] = self._bias0[:, 1] * k[1]
+        if p.damping_spread > 0:
+            m.dof_damping[:12] = self._damping0 * rng.uniform(1 - p.damping_spread, 1 + p.damping_spread, 12)
+        if p.object_friction_range is not None:
+            m.geom_friction[self._obj_geom, 0] = rng.uniform(*p.object_friction_range)
+
+    def _noisy_copy(self, obs: np.ndarray) -> np.ndarray:
+        """The observation as the encoders read it: joint angles + bias + N(0, joint_noise_std)."""
+        if not self._noisy:
+            return obs
+        out = obs.copy()
+        q = OBS["q"]
+        noise = self.np_random.normal(0.0, self._p.joint_noise_std, 12) if self._p.joint_noise_std > 0 else 0.0
+        out[q] = np.clip(obs[q] + self._bias + noise, self._obs_low[q], self._obs_high[q])
+        return out
+
+    def _sensor_view(self, obs: np.ndarray) -> np.ndarray:
+        """Encoder noise and bias, then the observation delay (a FIFO of observation_delay steps)."""
+        obs = self._noisy_copy(obs)
+        if not self._p.observation_delay:
+            return obs
+        self._obs_fifo.append(obs)
+        return self._obs_fifo.popleft()
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         if options is not None and not isinstance(options, dict):

@@ -154,6 +154,37 @@ def _arm_xml(arm: K.DHArm, indent: str) -> str:
     )
 
 
+def collision_exclusions() -> list[tuple[str, str, str]]:
+    """Body pairs that touch by design, as ``(body1, body2, reason)``; every other pair of robot
+    bodies and the bar collides.
+
+    MuJoCo already skips a body and its parent (adjacent links). Beyond those: each shoulder's
+    first link sits in the torso; a link of zero length in the D-H table (a = d = 0: links 2 and 4,
+    the joint housings) lets its two neighbours meet inside it; each hand holds an end of the bar.
+    The first two kinds are in ``dualarm.xml`` (the robot alone), the hands and the bar in
+    ``scene.xml``.
+    """
+    pairs = []
+    for arm in (K.LEFT_ARM, K.RIGHT_ARM):
+        p = arm.name
+        pairs.append(("torso", f"{p}/link1", "the shoulder is mounted in the torso"))
+        for i in range(1, 5):  # link i+1 (D-H row i) of zero length: links i and i+2 meet in it
+            if arm.a[i] == 0 and arm.d[i] == 0:
+                pairs.append((f"{p}/link{i}", f"{p}/link{i + 2}", f"they meet inside the joint housing link{i + 1}"))
+    for arm in (K.LEFT_ARM, K.RIGHT_ARM):
+        pairs.append((f"{arm.name}/link6", "object", "the hand holds this end of the bar"))
+    return pairs
+
+
+def _excludes_xml(robot: bool) -> str:
+    rows = [
+        f'    <exclude body1="{b1}" body2="{b2}"/>  <!-- {why} -->'
+        for b1, b2, why in collision_exclusions()
+        if (b2 != "object") == robot
+    ]
+    return "  <contact>\n" + "\n".join(rows) + "\n  </contact>\n"
+
+
 def robot_xml() -> str:
     """The robot file (``dualarm.xml``) as text."""
     defaults = []
@@ -188,7 +219,7 @@ def robot_xml() -> str:
       <joint axis="0 0 1" limited="true"/>
       <position ctrlrange="-3.14159 3.14159"/>
       <default class="link">
-        <geom type="capsule" contype="0" conaffinity="0" group="2" rgba="0.75 0.77 0.8 1"/>
+        <geom type="capsule" contype="1" conaffinity="1" group="2" rgba="0.75 0.77 0.8 1"/>
       </default>
       <default class="visual">
         <geom contype="0" conaffinity="0" group="2" density="0"/>
@@ -202,11 +233,13 @@ def robot_xml() -> str:
 
   <worldbody>
     <body name="torso" childclass="dualarm">
-      <geom name="torso" type="box" size="0.04 {_fmt(torso_half_y)} {_fmt(0.5 * shoulder_z)}" pos="0 0 {_fmt(0.5 * shoulder_z)}" mass="8" contype="0" conaffinity="0" group="2" rgba="0.35 0.38 0.42 1"/>
+      <geom name="torso" type="box" size="0.04 {_fmt(torso_half_y)} {_fmt(0.5 * shoulder_z)}" pos="0 0 {_fmt(0.5 * shoulder_z)}" mass="8" group="2" rgba="0.35 0.38 0.42 1"/>
 {arms}
     </body>
   </worldbody>
 
+  <!-- Links and torso collide with each other (and with the bar, in scene.xml), except: -->
+{_excludes_xml(robot=True)}
   <actuator>
 {nl.join(actuators)}
   </actuator>
@@ -270,6 +303,8 @@ def scene_xml() -> str:
     </body>
   </worldbody>
 
+  <!-- The bar collides with the robot, except with the hand holding each end: -->
+{_excludes_xml(robot=False)}
   <equality>
     <weld name="left/grasp" site1="left/ee" site2="object/left_grasp" solref="0.006 1" solimp="0.95 0.99 0.001"/>
     <weld name="right/grasp" site1="right/ee" site2="object/right_grasp" solref="0.006 1" solimp="0.95 0.99 0.001"/>

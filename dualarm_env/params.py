@@ -19,9 +19,18 @@ import numpy as np
 
 from .exceptions import InvalidInput
 
-__all__ = ["EnvParams", "ACTION_MODES", "PARAM_NAMES", "PAYLOAD_MASS_LIMITS", "COM_OFFSET_LIMIT", "PHYSICS_TIMESTEP"]
+__all__ = [
+    "EnvParams",
+    "ACTION_MODES",
+    "SUCCESS_CRITERIA",
+    "PARAM_NAMES",
+    "PAYLOAD_MASS_LIMITS",
+    "COM_OFFSET_LIMIT",
+    "PHYSICS_TIMESTEP",
+]
 
 ACTION_MODES = ("master", "object", "projected", "free")
+SUCCESS_CRITERIA = ("rest", "pass_through")
 PHYSICS_TIMESTEP = 0.001  # [s], the scene's <option timestep> (a test holds the two together)
 # The payloads the model supports [kg], and the largest centre-of-mass offset per axis [m]. Beyond
 # them the servos (torque limits 20 / 12 / 6 N m) cannot hold the bar: from about 1 kg random
@@ -54,29 +63,50 @@ class EnvParams:
     joint_jerk_weight: float = _p(2e-8, "weight of the joint-jerk term [per (rad/s^3)^2]")
     internal_force_weight: float = _p(0.01, "weight of the internal-force term [per N]")
     drop_weight: float = _p(50.0, "penalty when a grasp breaks")
+    collision_weight: float = _p(50.0, "penalty on a step with a self-collision (robot-robot or robot-bar contact)")
     success_pos_tol: float = _p(0.01, "success position tolerance [m]")
     success_rot_tol_deg: float = _p(5.0, "success orientation tolerance [deg]")
+    success_criterion: str = _p("rest", '"rest": in tolerance and at rest for rest_dwell; "pass_through": in tolerance')
+    rest_linear_speed: float = _p(0.01, "the bar is at rest below this linear speed [m/s]")
+    rest_angular_speed: float = _p(0.05, "the bar is at rest below this angular speed [rad/s]")
+    rest_dwell: float = _p(0.1, "how long the bar must stay in tolerance and at rest [s]")
     terminate_on_success: bool = _p(True, "end the episode on success")
     terminate_on_grasp_break: bool = _p(True, "end the episode when a grasp breaks (off: carry on with the other hand)")
+    terminate_on_collision: bool = _p(True, "end the episode on a self-collision")
     grip_force_limit: float = _p(30.0, "grasp force that breaks a hand's grasp [N]")
     grip_torque_limit: float = _p(3.0, "grasp torque that breaks a hand's grasp [N m]")
     object_mass_range: tuple[float, float] = _p((0.3, 0.5), "payload mass range [kg]")
     com_offset_range: float = _p(0.02, "payload centre-of-mass offset half range [m]")
+    joint_noise_std: float = _p(0.0, "encoder noise on the observed joint angles, N(0, std) per step [rad]")
+    joint_bias_std: float = _p(0.0, "encoder bias on the observed joint angles, N(0, std) per joint per episode [rad]")
+    observation_delay: int = _p(0, "the observation is this many control steps old [steps]")
+    action_latency: int = _p(0, "a command reaches the servos this many control steps late [steps]")
+    actuator_gain_spread: float = _p(0.0, "servo gains kp, kv scaled by U(1 - s, 1 + s) per actuator per episode")
+    damping_spread: float = _p(0.0, "joint damping scaled by U(1 - s, 1 + s) per joint per episode")
+    object_friction_range: tuple[float, float] | None = _p(
+        None, "bar's sliding friction U(low, high) per episode; None: the model's"
+    )
     max_episode_steps: int | None = _p(
         None,
         "horizon of the elapsed-time observation [steps]; None: the TimeLimit's under gymnasium.make, else 250",
     )
 
     def __post_init__(self) -> None:
-        if isinstance(self.object_mass_range, list):  # YAML has no tuples
-            object.__setattr__(self, "object_mass_range", tuple(self.object_mass_range))
+        for key in ("object_mass_range", "object_friction_range"):  # YAML has no tuples
+            if isinstance(getattr(self, key), list):
+                object.__setattr__(self, key, tuple(getattr(self, key)))
         _validate(self)
         object.__setattr__(self, "object_mass_range", tuple(float(v) for v in self.object_mass_range))
         object.__setattr__(self, "frame_skip", int(self.frame_skip))
+        object.__setattr__(self, "observation_delay", int(self.observation_delay))
+        object.__setattr__(self, "action_latency", int(self.action_latency))
+        if self.object_friction_range is not None:
+            object.__setattr__(self, "object_friction_range", tuple(float(v) for v in self.object_friction_range))
         if self.max_episode_steps is not None:
             object.__setattr__(self, "max_episode_steps", int(self.max_episode_steps))
         object.__setattr__(self, "terminate_on_success", bool(self.terminate_on_success))
         object.__setattr__(self, "terminate_on_grasp_break", bool(self.terminate_on_grasp_break))
+        object.__setattr__(self, "terminate_on_collision", bool(self.terminate_on_collision))
 
     @classmethod
     def build(cls, config: str | Path | None = None, **overrides: Any) -> EnvParams:
@@ -143,6 +173,9 @@ def _validate(p: EnvParams) -> None:
         "internal_force_weight",
         "drop_weight",
         "com_offset_range",
+        "collision_weight",
+        "joint_noise_std",
+        "joint_bias_std",
     ):
         need(_finite_number(getattr(p, key)) and getattr(p, key) >= 0, key, "a finite number >= 0")
     need(_finite_number(p.action_smoothing) and 0 <= p.action_smoothing < 1, "action_smoothing", "a number in [0, 1)")
@@ -157,8 +190,23 @@ def _validate(p: EnvParams) -> None:
         "max_episode_steps",
         "None or an int >= 1",
     )
-    for key in ("terminate_on_success", "terminate_on_grasp_break"):
+    for key in ("terminate_on_success", "terminate_on_grasp_break", "terminate_on_collision"):
         need(isinstance(getattr(p, key), (bool, np.bool_)), key, "a bool")
+    need(p.success_criterion in SUCCESS_CRITERIA, "success_criterion", f"one of {SUCCESS_CRITERIA}")
+    for key in ("rest_linear_speed", "rest_angular_speed"):
+        need(_finite_number(getattr(p, key)) and getattr(p, key) > 0, key, "a finite number > 0")
+    need(_finite_number(p.rest_dwell) and 0 <= p.rest_dwell <= 2.0, "rest_dwell", "a number of seconds in [0, 2]")
+    for key in ("observation_delay", "action_latency"):
+        need(_is_int(getattr(p, key)) and 0 <= getattr(p, key) <= 25, key, "a whole number of control steps in [0, 25]")
+    for key in ("actuator_gain_spread", "damping_spread"):
+        need(_finite_number(getattr(p, key)) and 0 <= getattr(p, key) <= 0.5, key, "a fraction in [0, 0.5]")
+    fr = p.object_friction_range
+    need(
+        fr is None
+        or (isinstance(fr, tuple) and len(fr) == 2 and all(_finite_number(v) for v in fr) and 0 < fr[0] <= fr[1] <= 5),
+        "object_friction_range",
+        "None or (low, high) with 0 < low <= high <= 5",
+    )
     lo, hi = PAYLOAD_MASS_LIMITS
     need(lo <= mr[0] and mr[1] <= hi, "object_mass_range", f"a range within the supported payloads [{lo}, {hi}] kg")
     need(

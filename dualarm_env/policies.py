@@ -15,7 +15,10 @@ track their plan with feed-forward plus proportional feedback:
 
 Durations: the quintic's peak rate is ``1.875 D / T``; the duration is the shortest that keeps it
 at ``speed_fraction`` (default 0.5) of the env's speed limit for every joint (joint policy) or for
-the object's linear and angular speed (Cartesian policy), and at least ``min_duration`` (1 s).
+the object's linear and angular speed (Cartesian policy), and at least ``min_duration`` (1 s);
+``duration=T`` [s] fixes it instead (the benchmark runs one planner at several durations). After
+the plan's end the policy holds its goal (zero feed-forward, the feedback settling the rest), so
+the bar comes to rest at the goal.
 """
 
 from __future__ import annotations
@@ -37,7 +40,7 @@ class _ScriptedPolicy:
 
     supported_modes: tuple[str, ...] = ()
 
-    def __init__(self, env, speed_fraction: float = 0.5, min_duration: float = 1.0):
+    def __init__(self, env, speed_fraction: float = 0.5, min_duration: float = 1.0, duration: float | None = None):
         u = _single_env(env)
         if getattr(u, "action_mode", None) not in self.supported_modes:
             raise InvalidInput(
@@ -48,6 +51,9 @@ class _ScriptedPolicy:
             raise InvalidInput(f"speed_fraction must be in (0, 1], got {speed_fraction!r}")
         if not (_finite(min_duration) and min_duration > 0):
             raise InvalidInput(f"min_duration must be a finite number > 0 [s], got {min_duration!r}")
+        if duration is not None and not (_finite(duration) and duration > 0):
+            raise InvalidInput(f"duration must be None or a finite number > 0 [s], got {duration!r}")
+        self.duration = None if duration is None else float(duration)
         self.action_mode = u.action_mode
         self.dt = float(u.dt)
         self.max_episode_steps = int(u.max_episode_steps)
@@ -100,8 +106,15 @@ class QuinticJointPolicy(_ScriptedPolicy):
 
     supported_modes = ("master", "projected")
 
-    def __init__(self, env, speed_fraction: float = 0.5, min_duration: float = 1.0, joint_gain: float = 5.0):
-        super().__init__(env, speed_fraction, min_duration)
+    def __init__(
+        self,
+        env,
+        speed_fraction: float = 0.5,
+        min_duration: float = 1.0,
+        joint_gain: float = 5.0,
+        duration: float | None = None,
+    ):
+        super().__init__(env, speed_fraction, min_duration, duration)
         self.joint_gain = _gain("joint_gain", joint_gain)
         self._obj_T_hand = {s: M.object_T_hand(s) for s in ("left", "right")}
 
@@ -115,7 +128,7 @@ class QuinticJointPolicy(_ScriptedPolicy):
         q0 = np.concatenate([obs[OBS["q_" + a.name]] for a in arms])
         qf = np.concatenate([self._goal_q(a, obs[OBS["q_" + a.name]], T_goal) for a in arms])
         vmax = self.speed_fraction * self.max_joint_speed
-        T = max(self.min_duration, 1.875 * float(np.max(np.abs(qf - q0))) / vmax)
+        T = self.duration or max(self.min_duration, 1.875 * float(np.max(np.abs(qf - q0))) / vmax)
         return dict(t0=self._time(obs), T=T, q0=q0, qf=qf)
 
     def _act(self, obs, plan):
@@ -135,8 +148,15 @@ class QuinticCartesianPolicy(_ScriptedPolicy):
 
     supported_modes = ("object", "master")
 
-    def __init__(self, env, speed_fraction: float = 0.5, min_duration: float = 1.0, pose_gain: float = 5.0):
-        super().__init__(env, speed_fraction, min_duration)
+    def __init__(
+        self,
+        env,
+        speed_fraction: float = 0.5,
+        min_duration: float = 1.0,
+        pose_gain: float = 5.0,
+        duration: float | None = None,
+    ):
+        super().__init__(env, speed_fraction, min_duration, duration)
         self.pose_gain = _gain("pose_gain", pose_gain)
         self._l_T_obj = np.linalg.inv(M.object_T_hand("left"))
 
@@ -146,7 +166,7 @@ class QuinticCartesianPolicy(_ScriptedPolicy):
         interp = PoseInterpolator(p0, q0, p1, q1)
         dist = float(np.linalg.norm(p1 - p0))
         angle = float(np.linalg.norm(interp.omega_total))
-        T = max(
+        T = self.duration or max(
             self.min_duration,
             1.875 * dist / (self.speed_fraction * self.max_object_speed),
             1.875 * angle / (self.speed_fraction * self.max_object_angular_speed),

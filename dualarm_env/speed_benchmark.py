@@ -118,27 +118,35 @@ def env_rows(n_steps: int) -> list[tuple[str, float]]:
 
     m, d = env.model, env.data
 
-    def run_physics():
+    def run_physics(contacts: bool = True):
         env.reset(seed=1)
+        flags = m.opt.disableflags
+        if not contacts:  # the cost of collision detection: the same steps without it
+            m.opt.disableflags = flags | mujoco.mjtDisableBit.mjDSBL_CONTACT
         t = time.perf_counter()
         for c in ctrls:
             d.ctrl[:] = c
             mujoco.mj_step(m, d, nstep=env.frame_skip)
-        return n_steps / (time.perf_counter() - t)
+        elapsed = time.perf_counter() - t
+        m.opt.disableflags = flags
+        return n_steps / elapsed
 
     # Interleaved, best of 5 each: this VM's speed drifts by tens of percent over minutes, and
     # interleaving keeps the drift out of the ratio. (Every env run records the same controls.)
-    sps = raw = 0.0
+    sps = raw = raw_nc = 0.0
     for _ in range(5):
         sps = max(sps, run_env())
         raw = max(raw, run_physics())
+        raw_nc = max(raw_nc, run_physics(contacts=False))
     env.reset(seed=1)
     proj = per_call_us(lambda: env._joint_rates(actions[0]), 2000)
     reset_ms = per_call_us(lambda: env.reset(), 200) / 1e3
     return [
         ("DualArmCarry-v0 env steps/s (master mode, random actions, no rendering)", sps),
         ("raw physics: mj_step x frame_skip=20 replaying the env's controls, steps/s", raw),
-        ("env / raw physics ratio (target >= 0.70)", sps / raw),
+        ("env / raw physics ratio (target >= 0.85)", sps / raw),
+        ("raw physics with contact detection off (mjDSBL_CONTACT), steps/s", raw_nc),
+        ("cost of self-collision detection on raw physics [% of its step time]", 100 * (1 - raw / raw_nc)),
         ("projection cost per step, master mode: kinematics at q_ref + projection kernel [us]", proj),
         ("reset time, including 0.1 s of simulated settling [ms]", reset_ms),
     ]

@@ -123,9 +123,13 @@ def test_reward_terms_sum_to_reward_and_info_has_required_keys(mode):
             "reward_joint_jerk",
             "reward_internal_force",
             "reward_drop",
+            "reward_collision",
         }
         assert r == pytest.approx(sum(terms.values()), abs=1e-12)
-        for key in ("is_success", "grasp_error_pos", "grasp_error_rot", "internal_force", "grasp_broken"):
+        for key in (
+            "is_success", "grasp_error_pos", "grasp_error_rot", "internal_force", "grasp_broken", "in_tolerance",
+            "object_speed", "object_angular_speed", "dwell", "collision_count", "collision_depth",
+        ):  # fmt: skip
             assert key in info
         assert isinstance(info["is_success"], bool) and isinstance(info["grasp_broken"], bool)
         if term or trunc:

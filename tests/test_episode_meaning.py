@@ -13,7 +13,7 @@ from dualarm_env.env import DualArmCarryEnv
 from dualarm_env.layout import OBS
 from dualarm_env.tasks import pose_table
 
-TERMS = ("pos", "rot", "success", "action_rate", "joint_jerk", "internal_force", "drop")
+TERMS = ("pos", "rot", "success", "action_rate", "joint_jerk", "internal_force", "drop", "collision")
 
 
 def _start_pose(seed=0):
@@ -61,8 +61,9 @@ def test_drop_penalty_is_the_weight_negated():
 
 
 def test_a_forced_success_terminates_with_the_bonus_in_the_sum():
+    """Pass-through success here (the rest criterion's dwell: tests/test_carry_real.py)."""
     start = _start_pose()
-    env = DualArmCarryEnv()
+    env = DualArmCarryEnv(success_criterion="pass_through")
     env.reset(seed=0, options={"start_pose": start, "goal_pose": start})
     _, reward, terminated, truncated, info = env.step(np.zeros(6))
     assert info["is_success"] and terminated and not truncated
@@ -77,7 +78,7 @@ def test_success_needs_the_position_tolerance(offset, success):
     start = _start_pose()
     goal = start.copy()
     goal[0] += offset
-    env = DualArmCarryEnv(terminate_on_success=False)
+    env = DualArmCarryEnv(terminate_on_success=False, success_criterion="pass_through")
     env.reset(seed=0, options={"start_pose": start, "goal_pose": goal})
     _, _, _, _, info = env.step(np.zeros(6))
     assert info["pos_error"] == pytest.approx(offset, abs=3e-3)  # the payload sags by ~2 mm
@@ -93,7 +94,7 @@ def test_success_needs_the_orientation_tolerance(angle_deg, success):
     q = np.empty(4)
     mujoco.mju_mulQuat(q, dq, start[3:])
     goal[3:] = q
-    env = DualArmCarryEnv(terminate_on_success=False, success_pos_tol=0.05)
+    env = DualArmCarryEnv(terminate_on_success=False, success_pos_tol=0.05, success_criterion="pass_through")
     try:
         env.reset(seed=0, options={"start_pose": start, "goal_pose": goal})
     except ValueError:

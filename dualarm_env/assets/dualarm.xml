@@ -11,7 +11,7 @@
       <joint axis="0 0 1" limited="true"/>
       <position ctrlrange="-3.14159 3.14159"/>
       <default class="link">
-        <geom type="capsule" contype="0" conaffinity="0" group="2" rgba="0.75 0.77 0.8 1"/>
+        <geom type="capsule" contype="1" conaffinity="1" group="2" rgba="0.75 0.77 0.8 1"/>
       </default>
       <default class="visual">
         <geom contype="0" conaffinity="0" group="2" density="0"/>
@@ -36,7 +36,7 @@
 
   <worldbody>
     <body name="torso" childclass="dualarm">
-      <geom name="torso" type="box" size="0.04 0.06 0.2" pos="0 0 0.2" mass="8" contype="0" conaffinity="0" group="2" rgba="0.35 0.38 0.42 1"/>
+      <geom name="torso" type="box" size="0.04 0.06 0.2" pos="0 0 0.2" mass="8" group="2" rgba="0.35 0.38 0.42 1"/>
       <body name="left/base" pos="0 0.08 0.4" quat="0 0.7071067811865475 0 0.7071067811865476">
         <geom class="visual" type="cylinder" size="0.04 0.01" pos="0 0 0.01" rgba="0.3 0.3 0.35 1"/>
         <body name="left/link1" gravcomp="1">
@@ -115,6 +115,16 @@
       </body>
     </body>
   </worldbody>
+
+  <!-- Links and torso collide with each other (and with the bar, in scene.xml), except: -->
+  <contact>
+    <exclude body1="torso" body2="left/link1"/>  <!-- the shoulder is mounted in the torso -->
+    <exclude body1="left/link1" body2="left/link3"/>  <!-- they meet inside the joint housing link2 -->
+    <exclude body1="left/link3" body2="left/link5"/>  <!-- they meet inside the joint housing link4 -->
+    <exclude body1="torso" body2="right/link1"/>  <!-- the shoulder is mounted in the torso -->
+    <exclude body1="right/link1" body2="right/link3"/>  <!-- they meet inside the joint housing link2 -->
+    <exclude body1="right/link3" body2="right/link5"/>  <!-- they meet inside the joint housing link4 -->
+  </contact>
 
   <actuator>
     <position name="left/joint1" joint="left/joint1" class="shoulder" ctrlrange="-2.9670597283903604 2.9670597283903604"/>

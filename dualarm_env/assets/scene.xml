@@ -32,6 +32,12 @@
     </body>
   </worldbody>
 
+  <!-- The bar collides with the robot, except with the hand holding each end: -->
+  <contact>
+    <exclude body1="left/link6" body2="object"/>  <!-- the hand holds this end of the bar -->
+    <exclude body1="right/link6" body2="object"/>  <!-- the hand holds this end of the bar -->
+  </contact>
+
   <equality>
     <weld name="left/grasp" site1="left/ee" site2="object/left_grasp" solref="0.006 1" solimp="0.95 0.99 0.001"/>
     <weld name="right/grasp" site1="right/ee" site2="object/right_grasp" solref="0.006 1" solimp="0.95 0.99 0.001"/>
