@@ -23,6 +23,7 @@ SCRIPTS = (
     "dualarm-speed",
     "dualarm-constraint",
     "dualarm-workspace",
+    "dualarm-video",
 )
 
 
