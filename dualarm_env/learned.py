@@ -1,5 +1,8 @@
 """Trained Stable-Baselines3 policies: the shipped ones, and loading any for evaluation.
 
+(Over 600 lines for now: besides loading, it holds the save manifests the trainer and the loader
+share, which check that a save is complete; they are to move next to the trainer's saves.)
+
 This module does not import the trainer (:mod:`dualarm_env.train`); Stable-Baselines3 is
 imported only when a model is loaded, so ``import dualarm_env.learned`` is cheap.
 
@@ -26,23 +29,41 @@ tag is read without running any code). Statistics found: they are used. None fou
 config says the observations were normalised, :class:`~dualarm_env.exceptions.ModelLoadError`
 names every path looked at; if there is no config at all, a ``UserWarning`` says the model runs
 on raw observations; if the config says no normalisation, raw observations are right.
+
+Saves (what dualarm-train writes, :func:`write_save`): one save is a model zip with the replay
+buffer and VecNormalize statistics saved at the same moment (:func:`companions`), each file
+written atomically (a temporary file in the same folder, then ``os.replace``), and a manifest
+written last (:func:`manifest_path`: ``model.json``, ``model_<N>_steps.json``) that lists each
+file with its size and SHA-256. A save is intact (:func:`save_problem`) when its manifest exists
+and every file matches it, so a save cut short, by ``kill -9`` or a full disk, is never taken for
+a complete one. :func:`latest_model` is the newest intact save of a run folder; in a folder
+written before manifests existed, the newest readable zip.
 """
 
 from __future__ import annotations
 
 import ast
+import contextlib
+import datetime as _dt
+import functools
+import hashlib
 import json
+import os
 import pickle
 import re
+import shutil
+import tempfile
 import warnings
 import zipfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from .config import load_yaml, parse_yaml
-from .exceptions import ConfigError, ModelLoadError
+from .exceptions import ConfigError, ModelLoadError, OutputError
+from .io import atomic_write_text
 
 if TYPE_CHECKING:  # pragma: no cover
     import gymnasium as gym
@@ -54,17 +75,26 @@ __all__ = [
     "POLICY_DIR",
     "LoadedPolicy",
     "ModelLoadError",
+    "adopt_save",
     "algo_class",
     "algo_from_zip",
     "companions",
+    "copy_save",
+    "has_manifests",
     "latest_model",
     "load_model",
     "load_policy",
     "load_vecnormalize",
+    "manifest_path",
     "normalizes_observations",
+    "prune_replay_buffers",
+    "read_manifest",
     "read_zoo_config",
     "resolve_model",
+    "run_saves",
+    "save_problem",
     "shipped_policies",
+    "write_save",
     "zip_timesteps",
 ]
 
@@ -72,6 +102,7 @@ __all__ = [
 POLICY_DIR = Path(str(resources.files("dualarm_env") / "assets" / "policies"))
 ALGO_NAMES = ("sac", "td3", "ppo")
 _CHECKPOINT = re.compile(r"(.*)_(\d+)_steps\.zip")
+MANIFEST_FORMAT = "dualarm-train save 1"
 _ZOO_TAG = "!!python/object/apply:collections.OrderedDict"
 
 
@@ -130,24 +161,6 @@ def companions(model_path: Path) -> tuple[Path, Path]:
     return model_path.with_name("replay_buffer.pkl"), model_path.with_name("vecnormalize.pkl")
 
 
-def latest_model(run_dir: Path) -> Path:
-    """model.zip or the newest checkpoint, whichever has more timesteps; ModelLoadError if none."""
-    run_dir = Path(run_dir)
-    candidates = []
-    final = run_dir / "model.zip"
-    if final.exists():
-        candidates.append((zip_timesteps(final), 1, final))
-    for p in (run_dir / "checkpoints").glob("*_steps.zip"):
-        m = re.fullmatch(r".*_(\d+)_steps\.zip", p.name)
-        if m:
-            candidates.append((int(m.group(1)), 0, p))
-    if not candidates:
-        raise ModelLoadError(
-            f"no model to resume in {str(run_dir)!r}: expected {str(final)!r} or checkpoints/*_steps.zip"
-        )
-    return max(candidates)[2]
-
-
 def load_model(algo: str, path: Path, **kwargs) -> BaseAlgorithm:
     """``ALGO.load`` with a clear ModelLoadError naming the file."""
     path = Path(path)
@@ -170,6 +183,242 @@ def load_vecnormalize(path: Path, venv: VecEnv | None = None) -> VecNormalize:
     except Exception as exc:  # noqa: BLE001  (pickle errors come in many types)
         raise ModelLoadError(f"cannot load VecNormalize statistics {str(path)!r}: {type(exc).__name__}: {exc}") from exc
     return vn
+
+
+# ---------------------------------------------------------------------------------------------
+# Saves: each file atomic, the manifest last; which saves of a run folder are intact
+# ---------------------------------------------------------------------------------------------
+def manifest_path(model_path: Path) -> Path:
+    """The manifest of the save whose model is ``model_path``: ``model.json``, ``model_<N>_steps.json``."""
+    return Path(model_path).with_suffix(".json")
+
+
+def _role_paths(model_path: Path) -> dict[str, Path]:
+    replay, vecnormalize = companions(model_path)
+    return {"model": Path(model_path), "replay_buffer": replay, "vecnormalize": vecnormalize}
+
+
+def _digest(path: Path, fsync: bool = False) -> dict[str, Any]:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+        if fsync:
+            os.fsync(f.fileno())
+    return {"bytes": Path(path).stat().st_size, "sha256": h.hexdigest()}
+
+
+def _atomic_file(path: Path, write: Callable[[str], Any]) -> dict[str, Any]:
+    """``write(tmp)`` to a temporary file beside ``path``, fsync, ``os.replace``; its manifest entry.
+
+    :mod:`dualarm_env.io` writes bytes held in memory; SB3's savers take a path (a replay buffer
+    is hundreds of MB), hence this twin of :func:`~dualarm_env.io.atomic_write_bytes`.
+    """
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        write(tmp)
+        entry = _digest(Path(tmp), fsync=True)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates the file 0600
+        os.replace(tmp, path)
+    except BaseException as exc:
+        Path(tmp).unlink(missing_ok=True)
+        if isinstance(exc, OSError) and not isinstance(exc, OutputError):  # a full disk: the older saves are intact
+            raise OutputError(f"cannot write {str(path)!r}: {exc.strerror or exc}") from exc
+        raise
+    return {"name": path.name, **entry}
+
+
+def _write_manifest(path: Path, data: dict[str, Any]) -> Path:
+    data = {"format": MANIFEST_FORMAT, **data, "written": _dt.datetime.now().isoformat(timespec="seconds")}
+    atomic_write_text(path, json.dumps(data, indent=1) + "\n")
+    with contextlib.suppress(OSError):  # the save's renames reach the disk (a folder cannot be opened on Windows)
+        fd = os.open(path.parent, os.O_RDONLY)
+        os.fsync(fd)
+        os.close(fd)
+    return path
+
+
+def read_manifest(model_path: Path) -> dict[str, Any] | None:
+    """The manifest of a save as a dict; None if there is none or it is unreadable."""
+    try:
+        data = json.loads(manifest_path(model_path).read_text())
+    except (OSError, ValueError):
+        return None
+    ok = isinstance(data, dict) and data.get("format") == MANIFEST_FORMAT and isinstance(data.get("files"), dict)
+    return data if ok else None
+
+
+def write_save(model: BaseAlgorithm, model_path: Path) -> Path:
+    """Save ``model``, its replay buffer and VecNormalize statistics as one save; return its manifest.
+
+    Each file goes through :func:`_atomic_file`; the manifest (``timesteps``, ``transitions`` in the
+    replay buffer, each file's name, size and SHA-256) is written last. An older manifest of the
+    same name is removed first: while its files are rewritten, the save is incomplete.
+    """
+    paths = _role_paths(model_path)
+    manifest_path(model_path).unlink(missing_ok=True)
+    files = {"model": _atomic_file(paths["model"], model.save)}
+    rb = getattr(model, "replay_buffer", None)
+    if rb is not None:
+        files["replay_buffer"] = _atomic_file(paths["replay_buffer"], model.save_replay_buffer)  # type: ignore[attr-defined]
+    vn = model.get_vec_normalize_env()
+    if vn is not None:
+        files["vecnormalize"] = _atomic_file(paths["vecnormalize"], vn.save)
+    transitions = None if rb is None else (rb.buffer_size if rb.full else rb.pos) * rb.n_envs
+    data = {"timesteps": int(model.num_timesteps), "transitions": transitions, "files": files}
+    return _write_manifest(manifest_path(model_path), data)
+
+
+def copy_save(src_model: Path, dst_model: Path) -> Path:
+    """Copy an intact save to the names of ``dst_model`` (a run folder's ``model.zip``, ...), manifest last."""
+    src = read_manifest(src_model)
+    if src is None:
+        raise OutputError(f"cannot copy the save {str(src_model)!r}: it has no manifest")
+    dst = read_manifest(dst_model)
+    if dst is not None and dst["files"] == _renamed(src["files"], dst_model) and save_problem(dst_model, True) is None:
+        return manifest_path(dst_model)  # already there
+    manifest_path(dst_model).unlink(missing_ok=True)
+    targets, files = _role_paths(dst_model), {}
+    for role, entry in src["files"].items():
+        source = Path(src_model).parent / entry["name"]
+        files[role] = _atomic_file(targets[role], functools.partial(shutil.copyfile, source))
+        if files[role]["sha256"] != entry["sha256"]:
+            raise OutputError(f"copying {str(source)!r} to {str(targets[role])!r} changed it (SHA-256 differs)")
+    data = {k: v for k, v in src.items() if k not in ("format", "files", "written")}
+    source = os.path.relpath(src_model, Path(dst_model).parent)
+    return _write_manifest(manifest_path(dst_model), {**data, "copied_from": source, "files": files})
+
+
+def _renamed(files: dict[str, Any], model_path: Path) -> dict[str, Any]:
+    names = _role_paths(model_path)
+    return {role: {**e, "name": names[role].name} for role, e in files.items()}
+
+
+def save_problem(model_path: Path, strict: bool | None = None) -> str | None:
+    """Why the save of ``model_path`` is not intact; None when it is.
+
+    ``strict`` (default: whether its run folder holds any manifest): the manifest must exist and
+    every file it lists must have its size and SHA-256. Not strict (a folder from before
+    manifests): the zip must be readable and pass its CRC checks.
+    """
+    model_path = Path(model_path)
+    if strict is None:
+        strict = has_manifests(_run_folder_of(model_path))
+    if not strict:
+        return _zip_problem(model_path)
+    data = read_manifest(model_path)
+    if data is None:
+        if manifest_path(model_path).exists():
+            return f"its manifest {manifest_path(model_path).name} is unreadable"
+        return f"incomplete: no manifest {manifest_path(model_path).name} (the save did not finish)"
+    if data["files"].get("model", {}).get("name") != model_path.name:
+        return f"its manifest {manifest_path(model_path).name} describes another save"
+    for entry in data["files"].values():
+        p = model_path.parent / entry["name"]
+        if not p.is_file():
+            return f"{p.name} is missing"
+        if p.stat().st_size != entry["bytes"]:
+            return f"{p.name} has {p.stat().st_size} bytes, {entry['bytes']} were saved (truncated or overwritten)"
+        if _digest(p)["sha256"] != entry["sha256"]:
+            return f"{p.name} is not the file that was saved (its SHA-256 differs)"
+    return None
+
+
+def _zip_problem(path: Path) -> str | None:
+    try:
+        zip_timesteps(path)
+        with zipfile.ZipFile(path) as z:
+            bad = z.testzip()
+    except ModelLoadError as exc:
+        return str(exc)
+    except Exception as exc:  # noqa: BLE001  (zlib and zipfile errors)
+        return f"not a readable zip: {type(exc).__name__}: {exc}"
+    return None if bad is None else f"its member {bad!r} is damaged (CRC)"
+
+
+def _run_folder_of(model_path: Path) -> Path:
+    parent = Path(model_path).parent
+    return parent.parent if parent.name == "checkpoints" else parent
+
+
+def has_manifests(run_dir: Path) -> bool:
+    """Whether a run folder holds any save manifest (then a save without one is incomplete)."""
+    run_dir = Path(run_dir)
+    return manifest_path(run_dir / "model.zip").exists() or any((run_dir / "checkpoints").glob("*_steps.json"))
+
+
+def run_saves(run_dir: Path) -> list[Path]:
+    """The model zips of a run folder's saves, newest first: ``model.zip`` and ``checkpoints/*_steps.zip``.
+
+    Ordered by timesteps (a checkpoint's from its name, model.zip's from its manifest or zip; an
+    unreadable one first: it may be the newest); at equal timesteps model.zip first. Not checked:
+    see :func:`save_problem`.
+    """
+    run_dir = Path(run_dir)
+    found: list[tuple[float, int, Path]] = []
+    final = run_dir / "model.zip"
+    if final.exists():
+        data = read_manifest(final)
+        try:
+            steps: float = int(data["timesteps"]) if data else zip_timesteps(final)
+        except (ModelLoadError, KeyError, TypeError, ValueError):
+            steps = float("inf")
+        found.append((steps, 1, final))
+    for p in (run_dir / "checkpoints").glob("*_steps.zip"):
+        m = _CHECKPOINT.fullmatch(p.name)
+        if m:
+            found.append((int(m.group(2)), 0, p))
+    return [p for *_, p in sorted(found, key=lambda t: (t[0], t[1]), reverse=True)]
+
+
+def latest_model(run_dir: Path) -> Path:
+    """The model zip of the newest intact save in a run folder (:func:`save_problem`); ModelLoadError if none."""
+    run_dir = Path(run_dir)
+    saves = run_saves(run_dir)
+    if not saves:
+        raise ModelLoadError(
+            f"no model to resume in {str(run_dir)!r}: expected {str(run_dir / 'model.zip')!r} or checkpoints/*_steps.zip"
+        )
+    strict = has_manifests(run_dir)
+    problems = []
+    for p in saves:
+        problem = save_problem(p, strict)
+        if problem is None:
+            return p
+        problems.append(f"{str(p)!r}: {problem}")
+    raise ModelLoadError(f"no intact save to resume in {str(run_dir)!r}: " + "; ".join(problems))
+
+
+def adopt_save(model_path: Path) -> Path:
+    """Write the manifest of a save made before manifests existed, for its files as they are now."""
+    files = {role: {"name": p.name, **_digest(p)} for role, p in _role_paths(model_path).items() if p.is_file()}
+    data = {"timesteps": zip_timesteps(model_path), "transitions": None, "adopted": True, "files": files}
+    return _write_manifest(manifest_path(model_path), data)
+
+
+def prune_replay_buffers(keep: Path) -> list[Path]:
+    """Delete the replay buffers of the other checkpoints beside ``keep`` (each is the whole buffer).
+
+    A checkpoint's manifest is rewritten without its buffer before the buffer is deleted, so the
+    checkpoint stays an intact save (of the model and statistics). Returns the deleted files.
+    """
+    keep_buffer, deleted = companions(keep)[0], []
+    for p in sorted(Path(keep).parent.glob("*_replay_buffer_*_steps.pkl")):
+        m = re.fullmatch(r"(.*)_replay_buffer_(\d+)_steps\.pkl", p.name)
+        if p == keep_buffer or m is None:
+            continue
+        model = p.with_name(f"{m.group(1)}_{m.group(2)}_steps.zip")
+        data = read_manifest(model)
+        if data is not None and "replay_buffer" in data["files"]:
+            data["files"].pop("replay_buffer")
+            rest = {k: v for k, v in data.items() if k not in ("format", "written")}
+            _write_manifest(manifest_path(model), {**rest, "replay_buffer_pruned": True})
+        p.unlink(missing_ok=True)
+        deleted.append(p)
+    return deleted
 
 
 # ---------------------------------------------------------------------------------------------

@@ -1,5 +1,9 @@
 """Train SAC, TD3 or PPO (Stable-Baselines3) on ``DualArmCarry-v0``.
 
+(Over 600 lines for now: the signal handling and the atomic, manifest-checked saves that make a
+run folder always resumable live here next to the loop they guard; they are the next thing to
+move into a module of their own.)
+
 Usage (from any directory, after ``pip install dualarm-env[train]``; ``python -m
 dualarm_env.train`` and, in a clone, ``python train/train.py`` work the same)::
 
@@ -17,35 +21,54 @@ Run folder ``{run_dir}/{env_id}__{algo}__{seed}__{YYYYmmdd-HHMMSS}`` (or ``--run
 
     config.yaml          fully resolved config (+ command line, package versions, resume history);
                          a shipped config is recorded by its name, a user file as given
-    model.zip            final model (also written on Ctrl-C)
-    replay_buffer.pkl    SAC/TD3: final replay buffer
-    vecnormalize.pkl     when ``normalize`` is on: VecNormalize statistics
+    model.zip            the last save (end of training, or Ctrl-C), with replay_buffer.pkl
+    replay_buffer.pkl    (SAC/TD3) and vecnormalize.pkl (when ``normalize`` is on); model.json is
+    vecnormalize.pkl     its manifest
+    checkpoints/         every save, as model_<N>_steps.zip, model_vecnormalize_<N>_steps.pkl,
+                         model_replay_buffer_<N>_steps.pkl (the newest save's only: each is the
+                         whole buffer) and the manifest model_<N>_steps.json: every
+                         ``--checkpoint-freq`` steps, and the last save
     monitor/             one Monitor CSV per training env (with ``is_success``)
     tb/                  TensorBoard logs
-    checkpoints/         every ``--checkpoint-freq`` steps: model, replay buffer (only the newest
-                         is kept: they are large), VecNormalize statistics
     eval/                evaluations.npz (EvalCallback: timesteps, results, ep_lengths,
                          successes) and log.csv (timesteps, mean_reward, std_reward,
                          success_rate, mean_ep_length, time_s = wall seconds since this
                          process started), one row per evaluation
 
-Envs are made with ``gymnasium.make(env_id, max_episode_steps=<horizon>, **env_kwargs)``: the
-horizon (config key ``max_episode_steps``, null: the registered 250) is passed only there, and
-the env's elapsed-time observation follows it. Evaluation runs on a separate env seeded
-``seed + 10_000`` (VecNormalize statistics synced from the training env, ``training=False,
-norm_reward=False``), deterministic actions.
+Saves. Every file is written atomically (a temporary file in the same folder, then
+``os.replace``) and each save's manifest, listing its files with their sizes and SHA-256, is
+written last (:func:`dualarm_env.learned.write_save`): a save cut short (``kill -9``, a full
+disk) has no manifest and is never taken for a complete one. The last save is first written as a
+checkpoint and then copied to the run folder, so an intact save of that moment exists throughout.
+A save is made only where the model, its replay buffer and its counters agree: SB3's off-policy
+loop counts a step and runs the callbacks *before* it stores the step's transition, so a save
+made inside a step (SB3's CheckpointCallback; or Ctrl-C raising ``KeyboardInterrupt`` there, an
+evaluation included) holds one transition fewer per env than its timestep count. SAC and TD3
+therefore save at the start of a rollout (the previous rollout's gradient steps done) and at the
+end of training: a checkpoint lands on the first rollout boundary at or after each multiple of
+``--checkpoint-freq`` (at most ``train_freq`` steps later). PPO, whose rollout buffer is not
+saved, saves at any step. Evaluations run at multiples of ``--eval-freq`` timesteps, also after a
+resume.
 
-``--resume RUN_DIR`` reloads ``config.yaml``, the newer of ``model.zip`` and the newest checkpoint
-(by timesteps), the matching replay buffer and VecNormalize statistics, and continues counting
-timesteps (``reset_num_timesteps=False``) until the config's ``n_timesteps`` (or
-``--total-timesteps``), appending to the same monitor, TensorBoard and eval logs. Only the flags
-in :data:`~dualarm_env.train_config.RESUME_FLAGS` may be given with it (the rest is fixed by
-config.yaml); the eval and checkpoint settings stay the stored ones unless given again. A
-checkpoint's replay buffer holds one transition fewer than its step count (SB3 calls callbacks
-before storing the step).
+Ctrl-C (SIGINT) or SIGTERM during training stops the trainer: an evaluation in progress is
+abandoned (not logged), the run is saved at the next consistent point, the trainer prints where
+and exits with 130 (SIGTERM: 143); resume from there with ``--resume``. Further signals are
+reported and never interrupt the save. Before training starts (envs built, a model loaded) a
+signal ends the trainer at once (exit 130; a new run folder is removed). The handlers are
+installed whatever the trainer inherited: Python leaves SIGINT ignored in a process started with
+it ignored (a background job of a non-interactive shell), and the trainer must still stop on it.
+Subprocess env workers ignore both signals (the trainer closes them after saving). After
+``kill -9`` the run folder resumes from its last complete save.
 
-Ctrl-C during training saves ``model.zip`` (+ replay buffer, VecNormalize statistics) into the
-run folder, prints where, and exits with code 130; resume from there with ``--resume``.
+``--resume RUN_DIR`` reloads ``config.yaml`` and the newest intact save (model.zip or a
+checkpoint, checked against its manifest: a damaged or incomplete newer one is named, moved to
+``checkpoints/unusable/`` and skipped), its replay buffer and VecNormalize statistics, and
+continues counting timesteps (``reset_num_timesteps=False``) until the config's ``n_timesteps``
+(or ``--total-timesteps``), appending to the same monitor, TensorBoard and eval logs (evaluations
+logged after the save resumed from are dropped: their steps were not saved). Only the flags in
+:data:`~dualarm_env.train_config.RESUME_FLAGS` may be given with it (the rest is fixed by
+config.yaml); the eval and checkpoint settings stay the stored ones unless given again. One
+trainer at a time may use a run folder (a lock on ``.lock``).
 
 Torch threads (``--torch-threads``, default 1), measured on the project's 2-core CPU VM: SAC
 gradient steps (256x256, batch 256) ran at 36-51/s with 1 thread and 4-26/s with 2 (alternating
@@ -64,37 +87,51 @@ evaluation: :func:`dualarm_env.learned.load_policy` (re-exported here).
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import datetime as _dt
+import io
 import os
-import re
 import shlex
 import shutil
 import signal
 import sys
 import time
-import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import torch
-import yaml
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback, EvalCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EvalCallback, ProgressBarCallback
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecNormalize
 
-from .config import load_yaml
-from .exceptions import ConfigError, DualArmError, ModelLoadError
-from .io import atomic_write_text
-from .learned import LoadedPolicy, companions, latest_model, load_model, load_policy, load_vecnormalize, zip_timesteps
-from .train_config import Args, effective_env_kwargs, env_changes, parse_args, resolve_config, split_horizon, versions
-from .train_schema import ALGOS, OFF_POLICY, RESERVED_KEYS, build_hyperparams, load_config, validate_config
+from . import learned as L
+from .exceptions import ConfigError, DualArmError, ModelLoadError, OutputError
+from .io import atomic_write_text, ensure_writable
+from .learned import LoadedPolicy, latest_model, load_model, load_policy, load_vecnormalize
+from .train_config import (
+    PROG,
+    Args,
+    exclusive,
+    free_name,
+    new_run_folder,
+    parse_args,
+    remove_temporaries,
+    repair_monitors,
+    resolve_config,
+    resume_config,
+    split_horizon,
+    trim_eval_logs,
+    versions,
+    write_run_config,
+)
+from .train_schema import ALGOS, OFF_POLICY, build_hyperparams, load_config, validate_config
 
 __all__ = [
     "ALGOS",
@@ -102,6 +139,7 @@ __all__ = [
     "ConfigError",
     "LoadedPolicy",
     "ModelLoadError",
+    "OutputError",
     "TrainError",
     "build_envs",
     "build_hyperparams",
@@ -112,12 +150,15 @@ __all__ = [
     "load_policy",
     "main",
     "make_env",
+    "save_checkpoint",
+    "save_run",
     "validate_config",
 ]
 
 #: The trainer's errors (ConfigError, ModelLoadError, ...): the package's base class, kept under its old name.
 TrainError = DualArmError
-PROG = "dualarm-train"
+#: What stops the trainer (after saving): Ctrl-C and ``kill``'s default.
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -133,13 +174,15 @@ def make_env(
     """A thunk that builds one Monitor-wrapped env (appending to ``monitor_file`` if it exists).
 
     The horizon goes only to ``gym.make``'s ``max_episode_steps`` (None: the registered one); an
-    old run's ``env_kwargs["max_episode_steps"]`` is read as that horizon.
+    old run's ``env_kwargs["max_episode_steps"]`` is read as that horizon. ``ignore_sigint``
+    (subprocess workers): the process ignores SIGINT and SIGTERM; stopping is the trainer's job.
     """
     env_kwargs, max_episode_steps = split_horizon(env_kwargs, max_episode_steps)
 
     def thunk() -> gym.Env:
-        if ignore_sigint:  # subprocess workers: Ctrl-C is the parent's to handle
-            signal.signal(signal.SIGINT, signal.SIG_IGN)
+        if ignore_sigint:
+            for sig in STOP_SIGNALS:
+                signal.signal(sig, signal.SIG_IGN)
         import dualarm_env  # noqa: F401  (registers the env in subprocess workers)
 
         env = gym.make(env_id, max_episode_steps=max_episode_steps, **env_kwargs)
@@ -151,6 +194,18 @@ def make_env(
     return thunk
 
 
+def _subproc(fns: list[Callable[[], gym.Env]]) -> SubprocVecEnv:
+    """SubprocVecEnv started with SIGINT and SIGTERM blocked: its workers (and a forkserver started now) inherit
+    the mask, so a Ctrl-C to the whole process group cannot kill one before its thunk ignores it."""
+    mask = getattr(signal, "pthread_sigmask", None)
+    old = mask(signal.SIG_BLOCK, STOP_SIGNALS) if mask else None
+    try:
+        return SubprocVecEnv(fns)
+    finally:
+        if mask and old is not None:
+            mask(signal.SIG_SETMASK, old)
+
+
 def build_envs(cfg: dict, run_dir: Path, seed: int, vecnormalize_path: Path | None = None) -> tuple[VecEnv, VecEnv]:
     """Training VecEnv (Monitor CSVs in run_dir/monitor) and a 1-env eval VecEnv seeded seed + 10000."""
     (run_dir / "monitor").mkdir(parents=True, exist_ok=True)
@@ -160,7 +215,7 @@ def build_envs(cfg: dict, run_dir: Path, seed: int, vecnormalize_path: Path | No
     env: Any
     eval_env: Any
     try:
-        env = SubprocVecEnv(fns) if subproc else DummyVecEnv(fns)
+        env = _subproc(fns) if subproc else DummyVecEnv(fns)
         eval_env = DummyVecEnv([make_env(env_id, kw, horizon)])
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"cannot build {env_id} with env_kwargs {kw}: {exc}") from exc
@@ -180,18 +235,99 @@ def build_envs(cfg: dict, run_dir: Path, seed: int, vecnormalize_path: Path | No
 
 
 def _close(*envs: VecEnv) -> None:
+    """Close envs; a subprocess worker still alive after that (a failed close) is killed, not left to hang the exit."""
     for e in envs:
         try:
             e.close()
-        except Exception:  # noqa: BLE001, S110  (workers may already be gone after Ctrl-C)
+        except Exception:  # noqa: BLE001, S110  (a worker may be gone already)
             pass
+        for p in getattr(e.unwrapped, "processes", ()):
+            if p.is_alive():
+                p.kill()
+                p.join(5)
+
+
+# ---------------------------------------------------------------------------------------------
+# Signals: a stop request, acted on where a save is consistent; never an exception inside a save
+# ---------------------------------------------------------------------------------------------
+def _say(message: str) -> None:
+    """To stderr, past Python's buffered streams (a print in a signal handler can hit a reentrant write)."""
+    os.write(2, f"\n{PROG}: {message}\n".encode())
+
+
+class _Signals:
+    """SIGINT and SIGTERM during one :func:`main` call.
+
+    Until training starts (``deferred`` False) a signal raises KeyboardInterrupt at once. From
+    then on it is a stop request (``received``), acted on at the next consistent point
+    (:class:`_Saver`); never an exception in the middle of a step or a save. At the end the
+    previous handlers come back (``restore``, in-process use), or, in the ``dualarm-train``
+    process, both signals are ignored for the rest of its exit: a late one must not turn a saved
+    run's exit code into a traceback.
+    """
+
+    def __init__(self, restore: bool = True) -> None:
+        self.received: int | None = None
+        self.deferred = self.saving = self.saved = False
+        self.restore = restore
+        self._old: dict[int, Any] = {}
+
+    def __enter__(self) -> _Signals:
+        try:
+            for sig in STOP_SIGNALS:
+                self._old[sig] = signal.signal(sig, self._handle)
+        except ValueError:  # not the main thread: the signals stay as they are
+            pass
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, handler in self._old.items():
+            signal.signal(sig, handler if self.restore else signal.SIG_IGN)
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + int(self.received or signal.SIGINT)
+
+    def _handle(self, signum: int, frame: object) -> None:
+        name, first = signal.Signals(signum).name, self.received is None
+        self.received = self.received or signum
+        if not self.deferred:
+            self.deferred = True  # a further signal must not interrupt the cleanup
+            raise KeyboardInterrupt
+        if first:
+            _say(
+                f"{name}: stopping at the next consistent point to save the run; further signals will not interrupt it"
+            )
+        elif self.saving:
+            _say(f"{name} again during the save: the save continues, then exit {self.exit_code}")
+        elif self.saved:
+            _say(f"{name} again: the run is saved, exit {self.exit_code}")
+        else:
+            _say(f"{name} again: stopping, then saving (exit {self.exit_code})")
+
+    @contextlib.contextmanager
+    def save(self) -> Iterator[None]:
+        self.saving = True
+        try:
+            yield
+        finally:
+            self.saving = False
 
 
 # ---------------------------------------------------------------------------------------------
 # Callbacks
 # ---------------------------------------------------------------------------------------------
+class _Stop(Exception):
+    """Raised at a consistent point once a stop was requested; caught around ``model.learn``."""
+
+
+class _EvalAbandoned(Exception):
+    """Raised inside an evaluation once a stop was requested; caught by :class:`_Evaluation`."""
+
+
 class EvalLogCallback(BaseCallback):
-    """Runs after each EvalCallback evaluation: appends a row to ``eval/log.csv``."""
+    """After each evaluation: a row in ``eval/log.csv`` (the file rewritten atomically), and evaluations.npz
+    (which SB3 writes to a scratch file, :class:`_Evaluation`) renamed over the old one."""
 
     FIELDS = ("timesteps", "mean_reward", "std_reward", "success_rate", "mean_ep_length", "time_s")
 
@@ -212,37 +348,97 @@ class EvalLogCallback(BaseCallback):
             "mean_ep_length": f"{np.mean(lengths):.1f}",
             "time_s": f"{time.time() - self.t0:.1f}",
         }
-        new = not self.path.exists()
-        with self.path.open("a", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=self.FIELDS)
-            if new:
-                w.writeheader()
-            w.writerow(row)
+        text = self.path.read_bytes().decode() if self.path.exists() else ""
+        text = text[: text.rfind("\n") + 1]  # a row cut short (by an older version) is dropped
+        buf = io.StringIO()
+        w = csv.DictWriter(buf, fieldnames=self.FIELDS)
+        if not text:
+            w.writeheader()
+        w.writerow(row)
+        atomic_write_text(self.path, text + buf.getvalue())
+        if ev.log_path is not None and os.path.exists(ev.log_path + ".npz"):
+            with open(ev.log_path + ".npz", "rb") as f:
+                os.fsync(f.fileno())
+            os.replace(ev.log_path + ".npz", self.path.with_name("evaluations.npz"))
         return True
 
 
-class KeepLatestReplayCheckpoint(CheckpointCallback):
-    """CheckpointCallback that deletes older replay-buffer checkpoints (each is the whole buffer)."""
+class _Evaluation(EvalCallback):
+    """EvalCallback at multiples of its frequency in timesteps (also after a resume), abandoned on a stop request.
+
+    An evaluation running when a stop is requested is abandoned (not logged); the training step it
+    ran in is stored as usual and the stop happens at the next consistent point.
+    """
+
+    def __init__(self, eval_env: VecEnv, signals: _Signals, **kwargs: Any):
+        super().__init__(eval_env, **kwargs)
+        self.signals = signals
+        if self.log_path is not None:  # SB3 writes in place; EvalLogCallback renames this over evaluations.npz
+            self.log_path = os.path.join(os.path.dirname(self.log_path), ".evaluations.partial")
+
+    def _init_callback(self) -> None:
+        super()._init_callback()
+        self.n_calls = self.model.num_timesteps // self.model.n_envs
+
+    def _log_success_callback(self, locals_: dict[str, Any], globals_: dict[str, Any]) -> None:
+        if self.signals.received is not None:
+            raise _EvalAbandoned
+        super()._log_success_callback(locals_, globals_)
 
     def _on_step(self) -> bool:
-        out = super()._on_step()
-        if self.save_replay_buffer and self.n_calls % self.save_freq == 0:
-            newest = Path(self._checkpoint_path("replay_buffer_", extension="pkl"))
-            for p in Path(self.save_path).glob(f"{self.name_prefix}_replay_buffer_*_steps.pkl"):
-                if p != newest:
-                    p.unlink(missing_ok=True)
-        return out
+        try:
+            return super()._on_step()
+        except _EvalAbandoned:
+            _say(f"the evaluation at {self.num_timesteps} timesteps was abandoned (not logged)")
+            return True
+
+
+class _Saver(BaseCallback):
+    """Checkpoints and stop requests, acted on only where the model, its replay buffer and its counters agree.
+
+    Off-policy, SB3 counts a step and calls ``on_step`` before it stores the step's transition, so
+    SAC/TD3 save at the start of each rollout and at the end of training (``every_step`` False);
+    PPO, whose rollout buffer is not saved, at any step.
+    """
+
+    def __init__(self, run_dir: Path, freq: int, signals: _Signals, every_step: bool):
+        super().__init__()
+        self.run_dir, self.freq, self.signals, self.every_step = run_dir, freq, signals, every_step
+        self.next_due: int | None = None
+
+    def _due_after(self, n: int) -> int | None:
+        return (n // self.freq + 1) * self.freq if self.freq > 0 else None
+
+    def _init_callback(self) -> None:
+        self.next_due = self._due_after(self.model.num_timesteps)
+
+    def _consistent_point(self, may_stop: bool = True) -> None:
+        if self.next_due is not None and self.model.num_timesteps >= self.next_due:
+            with self.signals.save():
+                save_checkpoint(self.model, self.run_dir)
+            self.next_due = self._due_after(self.model.num_timesteps)
+        if may_stop and self.signals.received is not None:
+            raise _Stop
+
+    def _on_rollout_start(self) -> None:
+        if not self.every_step:
+            self._consistent_point()
+
+    def _on_step(self) -> bool:
+        if self.every_step:
+            self._consistent_point()
+        return True
+
+    def _on_training_end(self) -> None:
+        self._consistent_point(may_stop=False)
 
 
 def _preload_evaluations(ev: EvalCallback, npz: Path, n_episodes: int) -> None:
     """On resume, keep the earlier evaluations in evaluations.npz (EvalCallback rewrites it)."""
     if not npz.exists():
         return
-    try:
-        old = np.load(npz)
-        results = old["results"]
-    except Exception:  # noqa: BLE001
-        return
+    old = np.load(npz)  # readable: trim_eval_logs moved an unreadable one aside
+    results = old["results"]
     if results.ndim == 2 and results.shape[1] == n_episodes:
         ev.evaluations_timesteps = old["timesteps"].tolist()
         ev.evaluations_results = results.tolist()
@@ -250,16 +446,17 @@ def _preload_evaluations(ev: EvalCallback, npz: Path, n_episodes: int) -> None:
         if "successes" in old and len(old["successes"]) == len(results):
             ev.evaluations_successes = old["successes"].tolist()
     else:  # a different --eval-episodes: keep the old file beside the new one
-        npz.rename(npz.with_name(f"evaluations.before_{int(old['timesteps'][-1])}.npz"))
+        os.replace(npz, free_name(npz.with_name(f"evaluations.before_{int(old['timesteps'][-1])}.npz")))
 
 
-def _callbacks(cfg: dict, run_dir: Path, eval_env: VecEnv) -> list[BaseCallback]:
+def _callbacks(cfg: dict, run_dir: Path, eval_env: VecEnv, signals: _Signals) -> list[BaseCallback]:
     n_envs = cfg["n_envs"]
     callbacks: list[BaseCallback] = []
     if cfg["eval"]["freq"] > 0:
         (run_dir / "eval").mkdir(exist_ok=True)
-        ev = EvalCallback(
+        ev = _Evaluation(
             eval_env,
+            signals,
             n_eval_episodes=cfg["eval"]["episodes"],
             eval_freq=max(cfg["eval"]["freq"] // n_envs, 1),
             log_path=str(run_dir / "eval"),
@@ -269,21 +466,51 @@ def _callbacks(cfg: dict, run_dir: Path, eval_env: VecEnv) -> list[BaseCallback]
         )
         _preload_evaluations(ev, run_dir / "eval" / "evaluations.npz", cfg["eval"]["episodes"])
         callbacks.append(ev)
-    if cfg["checkpoint_freq"] > 0:
-        callbacks.append(
-            KeepLatestReplayCheckpoint(
-                max(cfg["checkpoint_freq"] // n_envs, 1),
-                str(run_dir / "checkpoints"),
-                name_prefix="model",
-                save_replay_buffer=True,
-                save_vecnormalize=True,
-            )
-        )
+    every_step = cfg["algo"] not in OFF_POLICY
+    callbacks.append(_Saver(run_dir, cfg["checkpoint_freq"], signals, every_step))
     return callbacks
 
 
 # ---------------------------------------------------------------------------------------------
-# Models and run files
+# Saves
+# ---------------------------------------------------------------------------------------------
+def save_checkpoint(model: BaseAlgorithm, run_dir: Path) -> Path:
+    """The save of this moment as ``checkpoints/model_<N>_steps.*`` (N = num_timesteps), unless it is there intact.
+
+    Saves are made only at consistent points, and a resume sets newer saves aside, so an intact
+    save of the same N holds this state. The older checkpoints' replay buffers are deleted once
+    this save is complete.
+    """
+    path = run_dir / "checkpoints" / f"model_{model.num_timesteps}_steps.zip"
+    path.parent.mkdir(exist_ok=True)
+    if L.save_problem(path, strict=True) is not None:
+        L.write_save(model, path)
+        L.prune_replay_buffers(path)
+    return path
+
+
+def save_run(model: BaseAlgorithm, run_dir: Path) -> list[Path]:
+    """The last save: a checkpoint, then copied to the run folder's model.zip, replay_buffer.pkl, vecnormalize.pkl.
+
+    The copy's manifest (model.json) is written last; until then the checkpoint is the intact save
+    of this moment. Returns the run folder's files.
+    """
+    L.copy_save(save_checkpoint(model, run_dir), run_dir / "model.zip")
+    data = L.read_manifest(run_dir / "model.zip") or {"files": {}}
+    return [run_dir / e["name"] for e in data["files"].values()]
+
+
+def _listing(run_dir: Path) -> str:
+    order = ["model.zip", "config.yaml"]
+    names = sorted(
+        (p.name + ("/" if p.is_dir() else "") for p in run_dir.iterdir() if not p.name.startswith(".")),
+        key=lambda n: (order.index(n) if n in order else len(order), n),
+    )
+    return ", ".join(names)
+
+
+# ---------------------------------------------------------------------------------------------
+# Models
 # ---------------------------------------------------------------------------------------------
 def _action_noise(cfg: dict, env: VecEnv):
     if cfg["noise_type"] is None:
@@ -291,164 +518,6 @@ def _action_noise(cfg: dict, env: VecEnv):
     n = int(np.prod(env.action_space.shape or (1,)))
     cls = NormalActionNoise if cfg["noise_type"] == "normal" else OrnsteinUhlenbeckActionNoise
     return cls(mean=np.zeros(n), sigma=cfg["noise_std"] * np.ones(n))
-
-
-def save_run(model: Any, run_dir: Path) -> list[Path]:
-    """Write model.zip, replay_buffer.pkl (off-policy) and vecnormalize.pkl (if any)."""
-    saved = [run_dir / "model.zip"]
-    model.save(saved[0])
-    if getattr(model, "replay_buffer", None) is not None:
-        saved.append(run_dir / "replay_buffer.pkl")
-        model.save_replay_buffer(saved[-1])
-    vn = model.get_vec_normalize_env()
-    if vn is not None:
-        saved.append(run_dir / "vecnormalize.pkl")
-        vn.save(str(saved[-1]))
-    return saved
-
-
-def _plain(x):
-    """YAML-safe copy: str subclasses, numpy scalars, tuples and paths become plain types."""
-    if isinstance(x, dict):
-        return {str(k): _plain(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_plain(v) for v in x]
-    if isinstance(x, np.generic):
-        return x.item()
-    if x is None or isinstance(x, (bool, int, float)):
-        return x
-    return str(x)
-
-
-def _write_config(cfg: dict, run_dir: Path) -> None:
-    """config.yaml, written atomically (a temporary file, then a rename)."""
-    head = f"# Resolved by {PROG}; resume with: {PROG} --resume {shlex.quote(str(run_dir))}\n"
-    text = yaml.safe_dump(_plain(cfg), sort_keys=False, default_flow_style=None, width=100)
-    atomic_write_text(run_dir / "config.yaml", head + text)
-
-
-def _listing(run_dir: Path) -> str:
-    order = ["model.zip", "config.yaml"]
-    names = sorted(
-        (p.name + ("/" if p.is_dir() else "") for p in run_dir.iterdir()),
-        key=lambda n: (order.index(n) if n in order else len(order), n),
-    )
-    return ", ".join(names)
-
-
-# ---------------------------------------------------------------------------------------------
-# main
-# ---------------------------------------------------------------------------------------------
-def _resume_config(args: Args) -> tuple[dict, Path, Path]:
-    """(config, run folder, model to resume from) for ``--resume``; the stored config re-validated."""
-    assert args.resume is not None
-    run_dir = Path(args.resume)
-    cfg_path = run_dir / "config.yaml"
-    cfg = load_yaml(cfg_path, "run config")
-    if not isinstance(cfg, dict) or "algo" not in cfg:
-        raise ConfigError(f"{cfg_path} is not a run config written by {PROG}")
-    if args.algo is not None and args.algo != cfg["algo"]:
-        raise ConfigError(f"--algo {args.algo} does not match the run's algo {cfg['algo']!r} in {cfg_path}")
-    # re-validate what is stored (a hand-edited config.yaml gets the same checks)
-    stored = dict(cfg["hyperparams"], **{k: cfg[k] for k in RESERVED_KEYS if k in cfg})
-    validate_config(cfg["algo"], stored, source=str(cfg_path))
-    build_hyperparams(cfg["algo"], cfg["hyperparams"])
-    if args.total_timesteps is not None:
-        cfg["n_timesteps"] = args.total_timesteps
-    # run settings: the stored ones unless given again
-    for flag, key in (("eval_freq", "freq"), ("eval_episodes", "episodes")):
-        if flag in args.explicit:
-            cfg["eval"][key] = getattr(args, flag)
-    for flag in ("checkpoint_freq", "device", "torch_threads"):
-        if flag in args.explicit or flag not in cfg:
-            cfg[flag] = getattr(args, flag)
-    resume_from = latest_model(run_dir)
-    kw, horizon = split_horizon(cfg["env_kwargs"], cfg.get("max_episode_steps"))
-    now = effective_env_kwargs(cfg["env_id"], kw, horizon)
-    changed = env_changes(cfg.get("env_kwargs_effective", now), now)
-    if changed:
-        warnings.warn(f"env defaults changed since this run started: {changed}", stacklevel=1)
-    return cfg, run_dir, resume_from
-
-
-def _new_run_folder(args: Args, cfg: dict) -> Path:
-    name = args.run_name or f"{cfg['env_id']}__{cfg['algo']}__{cfg['seed']}__{time.strftime('%Y%m%d-%H%M%S')}"
-    run_dir = Path(args.run_dir) / name
-    if run_dir.exists():
-        if args.run_name:
-            raise ConfigError(f"run folder {str(run_dir)!r} already exists: pick another --run-name or --resume it")
-        k = 1
-        while run_dir.with_name(f"{name}_{k}").exists():
-            k += 1
-        run_dir = run_dir.with_name(f"{name}_{k}")
-    run_dir.mkdir(parents=True)
-    return run_dir
-
-
-def main(argv: list[str] | None = None) -> Path:
-    """Train (or resume) from command-line arguments; return the run folder.
-
-    Raises :class:`~dualarm_env.exceptions.ConfigError` / :class:`~dualarm_env.exceptions.ModelLoadError`
-    (both ValueError) for bad input, and ``SystemExit(130)`` after saving when interrupted with Ctrl-C.
-    """
-    argv = sys.argv[1:] if argv is None else list(argv)
-    args = parse_args(argv, description=__doc__.split("\n")[0], epilog="\n\n".join(__doc__.split("\n\n")[1:3]))
-    command = shlex.join([PROG, *argv])
-    resume_from = None
-    if args.resume:
-        cfg, run_dir, resume_from = _resume_config(args)
-    else:
-        cfg = resolve_config(args, command)
-        run_dir = _new_run_folder(args, cfg)
-    cfg["run_dir"] = str(run_dir)
-    torch.set_num_threads(cfg["torch_threads"])
-    try:
-        return _run(args, cfg, run_dir, resume_from, command)
-    except Exception:
-        made = (run_dir / "model.zip").exists() or any((run_dir / "checkpoints").glob("*"))
-        if resume_from is None and not made:
-            shutil.rmtree(run_dir, ignore_errors=True)  # setup failed: leave no half-made run folder
-        raise
-
-
-def _resumed_model(cfg: dict, run_dir: Path, resume_from: Path, command: str) -> tuple[BaseAlgorithm, VecEnv, VecEnv]:
-    """The model of ``resume_from`` on fresh envs, with its replay buffer and statistics."""
-    algo, seed = cfg["algo"], cfg["seed"]
-    replay_path, vn_path = companions(resume_from)
-    if resume_from.name == "model.zip":
-        start = zip_timesteps(resume_from)
-    else:
-        start = int(re.findall(r"_(\d+)_steps", resume_from.name)[-1])
-    if cfg["normalize"] and not vn_path.exists():
-        raise ModelLoadError(f"run uses normalize but VecNormalize statistics {str(vn_path)!r} are missing")
-    env, eval_env = build_envs(cfg, run_dir, seed + start, vn_path if cfg["normalize"] else None)
-    try:
-        model: Any = load_model(algo, resume_from, env=env, device=cfg["device"], tensorboard_log=str(run_dir / "tb"))
-        if algo in OFF_POLICY and replay_path.exists():
-            try:
-                model.load_replay_buffer(replay_path)
-            except Exception as exc:  # noqa: BLE001
-                raise ModelLoadError(
-                    f"cannot load replay buffer {str(replay_path)!r}: {type(exc).__name__}: {exc}"
-                ) from exc
-    except ModelLoadError:
-        _close(env, eval_env)
-        raise
-    if algo in OFF_POLICY and not replay_path.exists():
-        print(f"warning: no replay buffer {replay_path}; continuing with an empty one", file=sys.stderr)
-    set_random_seed(seed + model.num_timesteps)
-    cfg["resumes"] = [
-        *list(cfg.get("resumes") or []),
-        {
-            "time": _dt.datetime.now().isoformat(timespec="seconds"),
-            "command": command,
-            "model": str(resume_from),
-            "timesteps": model.num_timesteps,
-            "versions": versions(),
-        },
-    ]
-    print(f"Resuming {run_dir} from {resume_from} at {model.num_timesteps} timesteps")
-    return model, env, eval_env
 
 
 def _new_model(cfg: dict, run_dir: Path) -> tuple[BaseAlgorithm, VecEnv, VecEnv]:
@@ -468,54 +537,215 @@ def _new_model(cfg: dict, run_dir: Path) -> tuple[BaseAlgorithm, VecEnv, VecEnv]
     return model, env, eval_env
 
 
-def _run(args: Args, cfg: dict, run_dir: Path, resume_from: Path | None, command: str) -> Path:
-    if resume_from is not None:
-        model, env, eval_env = _resumed_model(cfg, run_dir, resume_from, command)
-    else:
-        model, env, eval_env = _new_model(cfg, run_dir)
-    _write_config(cfg, run_dir)
-    callbacks = _callbacks(cfg, run_dir, eval_env)
-    remaining = cfg["n_timesteps"] - model.num_timesteps
-    t0, n0 = time.time(), model.num_timesteps
-    if remaining <= 0:
-        print(f"Nothing to do: the run is at {model.num_timesteps} >= {cfg['n_timesteps']} timesteps")
-    else:
+def _load_save(cfg: dict, path: Path, run_dir: Path) -> tuple[BaseAlgorithm, Path | None]:
+    """The model of one save with its replay buffer (no env yet), and its statistics file (checked readable)."""
+    replay, vn_path = L.companions(path)
+    if cfg["normalize"]:
+        if not vn_path.exists():
+            raise ModelLoadError(f"run uses normalize but VecNormalize statistics {str(vn_path)!r} are missing")
+        load_vecnormalize(vn_path)
+    model: Any = load_model(cfg["algo"], path, device=cfg["device"], tensorboard_log=str(run_dir / "tb"))
+    if cfg["algo"] in OFF_POLICY and replay.exists():
         try:
-            model.learn(
-                remaining,
-                callback=CallbackList(callbacks),
-                tb_log_name="run",
-                reset_num_timesteps=resume_from is None,
-                progress_bar=not args.no_progress,
-            )
+            model.load_replay_buffer(replay)
+        except Exception as exc:  # noqa: BLE001
+            raise ModelLoadError(f"cannot load replay buffer {str(replay)!r}: {type(exc).__name__}: {exc}") from exc
+        rb, n = model.replay_buffer, model.num_timesteps
+        if not rb.full and rb.pos * rb.n_envs != n:  # saved inside a step, by an older version
+            print(f"note: {replay.name} holds {rb.pos * rb.n_envs} transitions for {n} timesteps", file=sys.stderr)
+    return model, (vn_path if cfg["normalize"] else None)
+
+
+def _newest_save(cfg: dict, run_dir: Path) -> tuple[BaseAlgorithm, Path, Path | None]:
+    """The newest save of the run that is intact and loads; the newer ones are named and set aside."""
+    saves = L.run_saves(run_dir)
+    if not saves:
+        latest_model(run_dir)  # raises: no model to resume
+    strict, skipped = L.has_manifests(run_dir), list[tuple[Path, str]]()
+    for path in saves:
+        problem = L.save_problem(path, strict)
+        if problem is None:
+            try:
+                model, vn_path = _load_save(cfg, path, run_dir)
+            except ModelLoadError as exc:
+                problem = str(exc)
+            else:
+                if not strict:  # a run from before manifests: from now on, a save without one is incomplete
+                    L.adopt_save(path)
+                _set_aside(skipped, path, run_dir)
+                return model, path, vn_path
+        skipped.append((path, problem))
+    raise ModelLoadError(
+        f"no intact save to resume in {str(run_dir)!r}: " + "; ".join(f"{str(p)!r}: {why}" for p, why in skipped)
+    )
+
+
+def _set_aside(skipped: list[tuple[Path, str]], chosen: Path, run_dir: Path) -> None:
+    """Name the saves newer than ``chosen`` that were skipped; move the checkpoints among them to
+    ``checkpoints/unusable/<time>/`` (kept, never again taken for a save; model.zip is replaced by the next save)."""
+    if not skipped:
+        return
+    dest = run_dir / "checkpoints" / "unusable" / time.strftime("%Y%m%d-%H%M%S")
+    for path, problem in skipped:
+        print(f"warning: skipped the save {path}: {problem}", file=sys.stderr)
+        if path.parent.name == "checkpoints":
+            dest.mkdir(parents=True, exist_ok=True)
+            for p in (path, L.manifest_path(path), *L.companions(path)):  # the zip first: gone from the saves
+                if p.exists():
+                    os.replace(p, dest / p.name)
+    moved = f" (the skipped checkpoints moved to {dest})" if dest.exists() else ""
+    print(f"warning: resuming from {chosen}, the newest intact save{moved}", file=sys.stderr)
+
+
+def _resumed_model(cfg: dict, run_dir: Path, command: str) -> tuple[BaseAlgorithm, VecEnv, VecEnv]:
+    """The newest intact save of the run on fresh envs, with its replay buffer and statistics."""
+    for folder in (run_dir, run_dir / "checkpoints", run_dir / "eval"):
+        remove_temporaries(folder)
+    model, path, vn_path = _newest_save(cfg, run_dir)
+    start = model.num_timesteps
+    env, eval_env = build_envs(cfg, run_dir, cfg["seed"] + start, vn_path)
+    try:
+        model.set_env(env)
+    except (AssertionError, ValueError) as exc:
+        _close(env, eval_env)
+        raise ModelLoadError(f"the save {str(path)!r} does not fit the run's env: {exc}") from exc
+    if cfg["algo"] in OFF_POLICY and not L.companions(path)[0].exists():
+        print(f"warning: no replay buffer beside {path}; continuing with an empty one", file=sys.stderr)
+    trim_eval_logs(run_dir, start)
+    repair_monitors(run_dir)
+    set_random_seed(cfg["seed"] + start)
+    cfg["resumes"] = [
+        *list(cfg.get("resumes") or []),
+        {
+            "time": _dt.datetime.now().isoformat(timespec="seconds"),
+            "command": command,
+            "model": str(path),
+            "timesteps": start,
+            "versions": versions(),
+        },
+    ]
+    print(f"Resuming {run_dir} from {path} at {start} timesteps", flush=True)
+    return model, env, eval_env
+
+
+# ---------------------------------------------------------------------------------------------
+# main
+# ---------------------------------------------------------------------------------------------
+def main(argv: list[str] | None = None) -> Path:
+    """Train (or resume) from command-line arguments; return the run folder.
+
+    Raises :class:`~dualarm_env.exceptions.ConfigError` / :class:`~dualarm_env.exceptions.ModelLoadError`
+    (both ValueError) for bad input, :class:`~dualarm_env.exceptions.OutputError` for a run folder
+    that cannot be written, and ``SystemExit(130)`` (SIGTERM: 143) after saving when interrupted.
+    """
+    return _command(argv, restore_signals=True)
+
+
+def _command(argv: list[str] | None, restore_signals: bool) -> Path:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = parse_args(argv, description=__doc__.split("\n")[0], epilog="\n\n".join(__doc__.split("\n\n")[1:3]))
+    command = shlex.join([PROG, *argv])
+    with _Signals(restore=restore_signals) as signals:
+        try:
+            return _main(args, command, signals)
         except KeyboardInterrupt:
-            saved = save_run(model, run_dir)
+            if signals.received is None:
+                raise
             print(
-                f"\nInterrupted at {model.num_timesteps} timesteps; saved {', '.join(p.name for p in saved)} "
-                f"to {run_dir} (continue with --resume {run_dir})",
-                flush=True,
+                f"\nStopped by {signal.Signals(signals.received).name} before training: nothing new saved", flush=True
             )
-            _close(env, eval_env)
-            raise SystemExit(130) from None
-        dt = time.time() - t0
+            raise SystemExit(signals.exit_code) from None
+
+
+def _main(args: Args, command: str, signals: _Signals) -> Path:
+    if args.resume:
+        cfg, run_dir = resume_config(args)
+        for sub in ("", "checkpoints", "eval", "monitor", "tb"):
+            if sub == "" or (run_dir / sub).is_dir():
+                ensure_writable(run_dir / sub, "run folder")
+    else:
+        cfg = resolve_config(args, command)
+        ensure_writable(args.run_dir, "--run-dir")
+        run_dir = new_run_folder(args, cfg)
+    cfg["run_dir"] = str(run_dir)
+    torch.set_num_threads(cfg["torch_threads"])
+    try:
+        with exclusive(run_dir):
+            return _run(args, cfg, run_dir, command, signals)
+    except BaseException:
+        made = (run_dir / "model.zip").exists() or any((run_dir / "checkpoints").glob("*"))
+        if not args.resume and not made:
+            shutil.rmtree(run_dir, ignore_errors=True)  # setup failed: leave no half-made run folder
+        raise
+
+
+def _run(args: Args, cfg: dict, run_dir: Path, command: str, signals: _Signals) -> Path:
+    model, env, eval_env = _resumed_model(cfg, run_dir, command) if args.resume else _new_model(cfg, run_dir)
+    try:
+        write_run_config(cfg, run_dir)
+        if cfg["n_timesteps"] <= model.num_timesteps:
+            print(f"Nothing to do: the run is at {model.num_timesteps} >= {cfg['n_timesteps']} timesteps")
+        else:
+            _learn(args, cfg, run_dir, model, eval_env, signals)
+        signals.deferred = True
+        with signals.save():
+            saved = save_run(model, run_dir)
+        signals.saved = True
+    finally:
+        with contextlib.suppress(
+            Exception
+        ):  # TensorBoard's writer thread is a daemon: flush it, or lose the last events
+            model.logger.close()
+        _close(env, eval_env)
+    if signals.received is not None:
         print(
-            f"Trained {model.num_timesteps - n0} timesteps in {dt:.1f} s "
-            f"({(model.num_timesteps - n0) / max(dt, 1e-9):.1f} steps/s); total {model.num_timesteps}"
+            f"\nInterrupted at {model.num_timesteps} timesteps; saved {', '.join(p.name for p in saved)} "
+            f"to {run_dir} (continue with --resume {run_dir})",
+            flush=True,
         )
-    save_run(model, run_dir)
-    _close(env, eval_env)
+        raise SystemExit(signals.exit_code)
     print(f"Run saved to {run_dir}: {_listing(run_dir)}", flush=True)
     return run_dir
 
 
-def cli(argv: list[str] | None = None) -> int:
-    """The ``dualarm-train`` command: :func:`main`, with bad input reported as ``error: ...`` (exit code 1)."""
+def _learn(args: Args, cfg: dict, run_dir: Path, model: BaseAlgorithm, eval_env: VecEnv, signals: _Signals) -> None:
+    callbacks = _callbacks(cfg, run_dir, eval_env, signals)
+    if not args.no_progress:  # ours, not learn(progress_bar=True)'s: closed after a stop too
+        callbacks.append(ProgressBarCallback())
+    t0, n0 = time.time(), model.num_timesteps
+    print(f"Training from {n0} to {cfg['n_timesteps']} timesteps (Ctrl-C: save and exit)", flush=True)
+    signals.deferred = True
     try:
-        main(argv)
-    except DualArmError as exc:  # ConfigError, ModelLoadError, InvalidInput
+        model.learn(
+            cfg["n_timesteps"] - n0,
+            callback=CallbackList(callbacks),
+            tb_log_name="run",
+            reset_num_timesteps=not args.resume,
+        )
+    except _Stop:
+        for cb in callbacks:
+            if isinstance(cb, ProgressBarCallback):
+                cb.on_training_end()
+        return
+    dt = time.time() - t0
+    print(
+        f"Trained {model.num_timesteps - n0} timesteps in {dt:.1f} s "
+        f"({(model.num_timesteps - n0) / max(dt, 1e-9):.1f} steps/s); total {model.num_timesteps}"
+    )
+
+
+def cli(argv: list[str] | None = None) -> int:
+    """The ``dualarm-train`` command: :func:`main`, with bad input reported as ``error: ...`` (exit code 1).
+
+    ``argv`` None (the process's own command line): the process is the trainer, and ignores
+    SIGINT and SIGTERM once :func:`main` is done (see :class:`_Signals`).
+    """
+    try:
+        _command(argv, restore_signals=argv is not None)
+    except DualArmError as exc:  # ConfigError, ModelLoadError, OutputError, InvalidInput
         print(f"error: {exc}", file=sys.stderr)
         return 1
-    except SystemExit as exc:  # --help (0), usage errors (2), Ctrl-C after saving (130)
+    except SystemExit as exc:  # --help (0), usage errors (2), Ctrl-C after saving (130), SIGTERM (143)
         return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
     return 0
 

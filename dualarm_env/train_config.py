@@ -20,15 +20,28 @@ env preset: a shipped name such as ``hard`` or a YAML path), ``--env-kwargs``, `
 The horizon is set once: the reserved key ``max_episode_steps`` (null: the registered 250) is
 gym.make's ``max_episode_steps`` (the TimeLimit), which the env's elapsed-time observation
 follows; an env argument ``max_episode_steps`` is read as that key (a different value is an error).
+
+Also the run folder's own files (no SB3 here either): :func:`new_run_folder`,
+:func:`write_run_config`, :func:`resume_config` (a run's config.yaml re-validated; errors name the
+file and key), :func:`trim_eval_logs` and :func:`repair_monitors` (on resume), :func:`exclusive`
+(one trainer per run folder).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import datetime as _dt
 import inspect
+import io
+import os
+import re
+import shlex
 import sys
+import time
+import warnings
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -36,10 +49,12 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
+import yaml
 
 from . import __version__
 from .config import available, load_yaml, parse_yaml, resolve
-from .exceptions import ConfigError, InvalidInput
+from .exceptions import ConfigError, InvalidInput, OutputError
+from .io import atomic_write_bytes, atomic_write_text
 from .params import PARAM_NAMES, EnvParams
 from .train_schema import (
     ALGOS,
@@ -64,12 +79,20 @@ __all__ = [
     "build_hyperparams",
     "effective_env_kwargs",
     "env_arguments",
+    "exclusive",
     "load_config",
+    "new_run_folder",
     "parse_args",
     "resolve_config",
+    "remove_temporaries",
+    "resume_config",
     "split_horizon",
+    "trim_eval_logs",
     "validate_config",
+    "write_run_config",
 ]
+
+PROG = "dualarm-train"
 
 #: DualArmCarry-v0's constructor arguments besides the EnvParams fields.
 ENV_EXTRA_ARGS = ("config", "render_mode", "width", "height", "camera_name")
@@ -131,7 +154,7 @@ RESUME_FLAGS = (
 
 def _parser(description: str, epilog: str | None) -> tuple[argparse.ArgumentParser, list[dataclasses.Field]]:
     parser = argparse.ArgumentParser(
-        prog="dualarm-train",
+        prog=PROG,
         description=description,
         epilog=epilog,
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -274,9 +297,14 @@ def split_horizon(env_kwargs: dict, max_episode_steps: int | None) -> tuple[dict
     return kw, value
 
 
-def _merge_env_kwargs(args: Args, from_file: dict) -> dict:
-    """The file's env_kwargs < --env-config < --env-kwargs < --env-arg."""
-    env_kwargs = dict(from_file)
+def _merge_env_kwargs(args: Args, from_file: dict, file_label: str) -> tuple[dict, dict[str, str]]:
+    """The file's env_kwargs < --env-config < --env-kwargs < --env-arg; and where each key's value came from."""
+    env_kwargs, origins = dict(from_file), dict.fromkeys(from_file, f"{file_label} env_kwargs")
+
+    def update(values: dict, label: str) -> None:
+        env_kwargs.update(values)
+        origins.update(dict.fromkeys(values, label))
+
     if args.env_config:
         try:
             preset_path = resolve(args.env_config, "env")
@@ -285,16 +313,22 @@ def _merge_env_kwargs(args: Args, from_file: dict) -> dict:
         preset = load_yaml(preset_path, "--env-config") or {}
         if not isinstance(preset, dict):
             raise ConfigError(f"--env-config {args.env_config!r} must be a mapping of env argument: value")
-        env_kwargs.update(preset)
+        update(preset, f"--env-config {str(preset_path)!r}")
     if args.env_kwargs:
         extra = parse_yaml(args.env_kwargs, "--env-kwargs")
         if not isinstance(extra, dict):
             raise ConfigError(
                 f'--env-kwargs {args.env_kwargs!r} is invalid: expected a mapping, e.g. \'{{"action_mode": "master"}}\''
             )
-        env_kwargs.update(extra)
-    env_kwargs.update(_parse_kv(item, "--env-arg") for item in (args.env_arg or []))
-    return env_kwargs
+        update(extra, "--env-kwargs")
+    update(dict(_parse_kv(item, "--env-arg") for item in (args.env_arg or [])), "--env-arg")
+    return env_kwargs, origins
+
+
+def _blame(exc: Exception, origins: dict[str, str]) -> str:
+    """An env-argument error prefixed with where the offending key's value came from."""
+    m = re.search(r"\b(\w+)=", str(exc))
+    return f"{origins[m.group(1)]}: {exc}" if m and m.group(1) in origins else str(exc)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -321,7 +355,11 @@ def _as_given(arg: str, path: Path) -> str:
 
 
 def resolve_config(args: Args, command: str) -> dict:
-    """Everything a run needs, validated, as plain YAML-able data (no env is built)."""
+    """Everything a run needs, validated, as plain YAML-able data (no env is built).
+
+    Errors name where the bad value came from: the config file and key, ``--hyperparams KEY``,
+    ``--env-config FILE``, ``--env-kwargs`` or ``--env-arg``.
+    """
     algo = check_algo(args.algo)
     config_arg = args.config or algo
     try:
@@ -329,19 +367,28 @@ def resolve_config(args: Args, command: str) -> dict:
     except ConfigError as exc:
         raise ConfigError(f"--config: {exc}") from None
     overrides = dict(_parse_kv(item, "--hyperparams") for item in (args.hyperparams or []))
-    for key, value in (("n_timesteps", args.total_timesteps), ("n_envs", args.n_envs), ("vec_env", args.vec_env)):
+    origins = {k: f"--hyperparams {k}" for k in overrides}
+    for key, value, flag in (
+        ("n_timesteps", args.total_timesteps, "--total-timesteps"),
+        ("n_envs", args.n_envs, "--n-envs"),
+        ("vec_env", args.vec_env, "--vec-env"),
+    ):
         if value is not None:
-            overrides[key] = value
-    cfg = load_config(config_path, algo, args.env_id, overrides)
-    env_kwargs, cfg["max_episode_steps"] = split_horizon(
-        _merge_env_kwargs(args, cfg["env_kwargs"]), cfg["max_episode_steps"]
-    )
-    allowed = env_arguments(args.env_id)
-    if allowed is not None:
-        unknown = sorted(set(env_kwargs) - allowed)
+            overrides[key], origins[key] = value, flag
+    cfg = load_config(config_path, algo, args.env_id, overrides, origins=origins)
+    env_kwargs, env_origins = _merge_env_kwargs(args, cfg["env_kwargs"], f"{config_path} [{args.env_id}]")
+    try:
+        env_kwargs, cfg["max_episode_steps"] = split_horizon(env_kwargs, cfg["max_episode_steps"])
+        allowed = env_arguments(args.env_id)
+        unknown = sorted(set(env_kwargs) - allowed) if allowed is not None else []
         if unknown:
-            raise ConfigError(f"unknown env argument(s) {unknown} for {args.env_id}; allowed: {sorted(allowed)}")
-    effective = effective_env_kwargs(args.env_id, env_kwargs, cfg["max_episode_steps"])
+            given = "; ".join(f"{k} by {env_origins[k]}" for k in unknown)
+            raise ConfigError(
+                f"unknown env argument(s) {unknown} for {args.env_id} ({given}); allowed: {sorted(allowed or ())}"
+            )
+        effective = effective_env_kwargs(args.env_id, env_kwargs, cfg["max_episode_steps"])
+    except ConfigError as exc:
+        raise ConfigError(_blame(exc, env_origins)) from None
     build_hyperparams(algo, cfg["hyperparams"])  # fails here, before any env, if it cannot convert
     hyper = cfg.pop("hyperparams")
     return {
@@ -368,3 +415,175 @@ def resolve_config(args: Args, command: str) -> dict:
         "versions": versions(),
         "resumes": [],
     }
+
+
+# ---------------------------------------------------------------------------------------------
+# The run folder: made once, its config.yaml written atomically, read back by --resume, its logs
+# brought back to the save resumed from, one trainer at a time
+# ---------------------------------------------------------------------------------------------
+def new_run_folder(args: Args, cfg: dict) -> Path:
+    """``{run_dir}/{env_id}__{algo}__{seed}__{time}`` (or ``--run-name``), made here; ``_1``, ``_2``... if taken."""
+    name = args.run_name or f"{cfg['env_id']}__{cfg['algo']}__{cfg['seed']}__{time.strftime('%Y%m%d-%H%M%S')}"
+    for k in range(10_000):
+        run_dir = Path(args.run_dir) / (name if k == 0 else f"{name}_{k}")
+        try:
+            run_dir.mkdir(parents=True)  # not exists()-then-mkdir: two runs started in the same second
+            return run_dir
+        except FileExistsError:
+            if args.run_name:
+                raise ConfigError(
+                    f"run folder {str(run_dir)!r} already exists: pick another --run-name or --resume it"
+                ) from None
+    raise ConfigError(f"no free run folder name {name!r}_<k> in {args.run_dir!r}")
+
+
+def _plain(x):
+    """YAML-safe copy: str subclasses, numpy scalars, tuples and paths become plain types."""
+    if isinstance(x, dict):
+        return {str(k): _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    if isinstance(x, np.generic):
+        return x.item()
+    if x is None or isinstance(x, (bool, int, float)):
+        return x
+    return str(x)
+
+
+def write_run_config(cfg: dict, run_dir: Path) -> None:
+    """The run's config.yaml, written atomically (a temporary file, then a rename)."""
+    head = f"# Resolved by {PROG}; resume with: {PROG} --resume {shlex.quote(str(run_dir))}\n"
+    text = yaml.safe_dump(_plain(cfg), sort_keys=False, default_flow_style=None, width=100)
+    atomic_write_text(run_dir / "config.yaml", head + text)
+
+
+def _check_run_record(cfg: dict, path: Path) -> None:
+    """The keys of a run's config.yaml that are not a training config's: each named with the file."""
+    for key, kind in (("hyperparams", dict), ("env_kwargs", dict), ("eval", dict), ("env_id", str)):
+        if not isinstance(cfg.get(key), kind):
+            raise ConfigError(f"{path}: {key}={cfg.get(key)!r} is invalid: expected a {kind.__name__}")
+    checks: list[tuple[str, Any, int | None]] = [
+        ("seed", cfg.get("seed"), None),
+        ("eval.seed", cfg["eval"].get("seed"), None),
+    ]
+    checks += [("eval.freq", cfg["eval"].get("freq"), 0), ("eval.episodes", cfg["eval"].get("episodes"), 1)]
+    checks += [(k, cfg[k], lo) for k, lo in (("checkpoint_freq", 0), ("torch_threads", 1)) if k in cfg]
+    for key, value, lo in checks:
+        try:
+            as_int(key, value, lo)
+        except ConfigError as exc:
+            raise ConfigError(f"{path}: {exc}") from None
+    try:
+        _spec(cfg["env_id"])
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
+
+
+def resume_config(args: Args) -> tuple[dict, Path]:
+    """(config, run folder) for ``--resume``: the stored config re-validated, the flags given again applied."""
+    assert args.resume is not None
+    run_dir = Path(args.resume)
+    cfg_path = run_dir / "config.yaml"
+    cfg = load_yaml(cfg_path, "run config")
+    if not isinstance(cfg, dict) or "algo" not in cfg:
+        raise ConfigError(f"{cfg_path} is not a run config written by {PROG}")
+    if args.algo is not None and args.algo != cfg["algo"]:
+        raise ConfigError(f"--algo {args.algo} does not match the run's algo {cfg['algo']!r} in {cfg_path}")
+    try:
+        check_algo(cfg["algo"])
+    except ConfigError as exc:
+        raise ConfigError(f"{cfg_path}: {exc}") from None
+    _check_run_record(cfg, cfg_path)
+    # re-validate what is stored (a hand-edited config.yaml gets the same checks)
+    stored = dict(cfg["hyperparams"], **{k: cfg[k] for k in RESERVED_KEYS if k in cfg})
+    validate_config(cfg["algo"], stored, source=str(cfg_path))
+    build_hyperparams(cfg["algo"], cfg["hyperparams"])
+    if args.total_timesteps is not None:
+        cfg["n_timesteps"] = args.total_timesteps
+    # run settings: the stored ones unless given again
+    for flag, key in (("eval_freq", "freq"), ("eval_episodes", "episodes")):
+        if flag in args.explicit:
+            cfg["eval"][key] = getattr(args, flag)
+    for flag in ("checkpoint_freq", "device", "torch_threads"):
+        if flag in args.explicit or flag not in cfg:
+            cfg[flag] = getattr(args, flag)
+    kw, horizon = split_horizon(cfg["env_kwargs"], cfg.get("max_episode_steps"))
+    now = effective_env_kwargs(cfg["env_id"], kw, horizon)
+    changed = env_changes(cfg.get("env_kwargs_effective", now), now)
+    if changed:
+        warnings.warn(f"env defaults changed since this run started: {changed}", stacklevel=1)
+    return cfg, run_dir
+
+
+def free_name(path: Path) -> Path:
+    k = 1
+    while path.exists():
+        path = path.with_name(f"{path.stem.split('~')[0]}~{k}{path.suffix}")
+        k += 1
+    return path
+
+
+def trim_eval_logs(run_dir: Path, start: int) -> None:
+    """On resume, drop the evaluations logged after the save resumed from: their training steps were not saved."""
+    npz, log, dropped = run_dir / "eval" / "evaluations.npz", run_dir / "eval" / "log.csv", 0
+    if npz.exists():
+        try:
+            old = dict(np.load(npz))
+            keep = old["timesteps"] <= start
+        except Exception as exc:  # noqa: BLE001  (damaged outside the trainer: kept aside, not overwritten)
+            aside = free_name(npz.with_name("evaluations.unreadable.npz"))
+            os.replace(npz, aside)
+            print(f"warning: {npz} is unreadable ({type(exc).__name__}: {exc}); moved to {aside.name}", file=sys.stderr)
+        else:
+            if not keep.all():
+                dropped = int((~keep).sum())
+                buf = io.BytesIO()
+                np.savez(buf, **{k: v[keep] for k, v in old.items() if len(v) == len(keep)})
+                atomic_write_bytes(npz, buf.getvalue())
+    if log.exists():
+        text = log.read_bytes().decode()
+        lines = text[: text.rfind("\n") + 1].splitlines(keepends=True)
+        kept = [
+            s for i, s in enumerate(lines) if i == 0 or (s.split(",")[0].isdigit() and int(s.split(",")[0]) <= start)
+        ]
+        if kept != lines:
+            atomic_write_text(log, "".join(kept))
+    if dropped:
+        print(f"Dropped {dropped} evaluation(s) logged after {start} timesteps (those steps were not saved)")
+
+
+def repair_monitors(run_dir: Path) -> None:
+    """A monitor CSV row cut short (the trainer killed while writing it) is dropped before the file is appended to."""
+    for p in (run_dir / "monitor").glob("*.monitor.csv"):
+        data = p.read_bytes()
+        if data and not data.endswith(b"\n"):
+            atomic_write_bytes(p, data[: data.rfind(b"\n") + 1])
+
+
+@contextlib.contextmanager
+def exclusive(run_dir: Path) -> Iterator[None]:
+    """One trainer per run folder: an exclusive lock on ``.lock`` (POSIX), held while it runs."""
+    try:
+        import fcntl
+    except ImportError:  # Windows: no lock
+        yield
+        return
+    with open(run_dir / ".lock", "a+") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.seek(0)
+            pid = f.read().strip() or "?"
+            raise OutputError(f"run folder {str(run_dir)!r} is in use by another {PROG} (pid {pid})") from None
+        f.truncate(0)
+        f.write(f"{os.getpid()}\n")
+        f.flush()
+        yield
+
+
+def remove_temporaries(folder: Path) -> list[Path]:
+    """Delete the temporary files of atomic writes that were cut short (``.<name>.<random>.tmp``)."""
+    gone = [p for p in Path(folder).glob(".*.tmp") if p.is_file()]
+    for p in gone:
+        p.unlink(missing_ok=True)
+    return gone

@@ -312,17 +312,17 @@ def check_algo(algo) -> str:
     return algo
 
 
-def _check_keys(algo: str, entry: dict, params: dict, source: str) -> None:
+def _check_keys(algo: str, entry: dict, params: dict, where: Callable[[str], str]) -> None:
     owned = sorted(k for k in entry if k in TRAINER_OWNED)
     if owned:
         raise ConfigError(
-            f"{source}: key(s) {owned} cannot be set in a config: "
+            f"{where(owned[0])}: key(s) {owned} cannot be set in a config: "
             + "; ".join(f"{k}: {TRAINER_OWNED[k]}" for k in owned)
         )
     unknown = sorted(str(k) for k in entry if k not in params and k not in RESERVED_KEYS)
     if unknown:
         raise ConfigError(
-            f"{source}: unknown key(s) {unknown} for {algo}; allowed keys: reserved "
+            f"{where(unknown[0])}: unknown key(s) {unknown} for {algo}; allowed keys: reserved "
             f"{sorted(RESERVED_KEYS)} and {ALGOS[algo].__name__} arguments {sorted(params)}"
         )
 
@@ -359,19 +359,24 @@ def _check_reserved(algo: str, out: dict, hyper: dict, params: dict) -> None:
         )
 
 
-def validate_config(algo: str, entry: dict, source: str = "config") -> dict:
+def validate_config(algo: str, entry: dict, source: str = "config", origins: dict[str, str] | None = None) -> dict:
     """Check one env entry of a config file; return it with reserved defaults filled in.
 
     The result has the reserved keys (:data:`RESERVED_KEYS`) at top level and the algorithm's
     arguments under ``"hyperparams"``. Raises :class:`ConfigError` for an unknown algo, unknown
-    key (listing the allowed ones) or bad value (naming what was expected).
+    key (listing the allowed ones) or bad value (naming what was expected), prefixed with where
+    the key came from: ``origins[key]`` (e.g. ``"--hyperparams gamma"``), else ``source`` (the file).
     """
     check_algo(algo)
     if not isinstance(entry, dict):
         raise ConfigError(f"{source} must be a mapping of hyperparameter: value, got {type(entry).__name__}")
     entry = copy.deepcopy(entry)
+
+    def where(key: str) -> str:
+        return (origins or {}).get(key, source)
+
     params = algo_parameters(algo)
-    _check_keys(algo, entry, params, source)
+    _check_keys(algo, entry, params, where)
     checks = _value_checks(algo)
     out = copy.deepcopy(RESERVED_KEYS)
     hyper: dict[str, Any] = {}
@@ -382,19 +387,29 @@ def validate_config(algo: str, entry: dict, source: str = "config") -> dict:
             elif key in params:
                 value = _check_by_default_type(key, value, params[key].default)
         except ConfigError as exc:
-            raise ConfigError(f"{source}: {exc}") from None
+            raise ConfigError(f"{where(key)}: {exc}") from None
         (out if key in RESERVED_KEYS else hyper)[key] = value
-    _check_reserved(algo, out, hyper, params)
+    try:
+        _check_reserved(algo, out, hyper, params)
+    except ConfigError as exc:
+        given = sorted(set((origins or {}).values()))
+        raise ConfigError(f"{source}{' with ' + ', '.join(given) if given else ''}: {exc}") from None
     out["hyperparams"] = hyper
     return out
 
 
 def load_config(
-    name_or_path: str | Path, algo: str, env_id: str = "DualArmCarry-v0", overrides: dict | None = None
+    name_or_path: str | Path,
+    algo: str,
+    env_id: str = "DualArmCarry-v0",
+    overrides: dict | None = None,
+    origins: dict[str, str] | None = None,
 ) -> dict:
     """Read the entry for ``env_id`` from a training config, apply ``overrides``, validate it.
 
-    ``name_or_path``: a shipped config's name (``"sac"``) or a YAML path. Returns
+    ``name_or_path``: a shipped config's name (``"sac"``) or a YAML path. ``overrides``: config keys
+    (dotted for nesting) set over the file's; ``origins`` says where each came from (default
+    ``"overrides"``), so an error blames the command line, not the file. Returns
     :func:`validate_config`'s result. Raises :class:`ConfigError` when the file is missing, not
     YAML, has no entry for ``env_id`` (listing the ids present) or the entry is bad.
     """
@@ -410,9 +425,13 @@ def load_config(
     if not isinstance(entry, dict):
         raise ConfigError(f"{path}: entry {env_id!r} must be a mapping of hyperparameter: value")
     entry = copy.deepcopy(entry)
+    source, top = f"{path} [{env_id}]", {}
     for key, value in (overrides or {}).items():
+        label = (origins or {}).get(key, f"overrides {key}")
+        head = key.split(".")[0]
+        top[head] = label if head == key or head not in entry else f"{label} (merged into {source})"
         _set_dotted(entry, key, value)
-    return validate_config(algo, entry, source=f"{path} [{env_id}]")
+    return validate_config(algo, entry, source=source, origins=top)
 
 
 def _set_dotted(d: dict, key: str, value):

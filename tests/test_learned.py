@@ -225,7 +225,9 @@ def test_load_policy_with_an_env_wraps_it_with_the_statistics(tiny, tmp_path):
 
 
 def test_unknown_names_and_missing_files_are_named(tmp_path):
-    with pytest.raises(ModelLoadError, match=r"'nope' is neither .* shipped policies: \[.*'sac_master'"):
+    with pytest.raises(
+        ModelLoadError, match=rf"'nope' is neither .* shipped policies: {re.escape(str(sorted(L.shipped_policies())))}"
+    ):
         L.load_policy("nope")
     with pytest.raises(ModelLoadError, match="does not exist"):
         L.load_policy(tmp_path / "missing.zip")

@@ -1,4 +1,7 @@
-"""dualarm_env.train (dualarm-train): smoke runs of SAC/TD3/PPO, resume, Ctrl-C, config validation, bad model files.
+"""dualarm_env.train (dualarm-train): smoke runs of SAC/TD3/PPO, resume, config validation, bad model files.
+
+Signals (Ctrl-C, SIGTERM, kill -9): test_train_signals.py; damaged saves, what a resume continues
+and bad run folders: test_train_resume.py; where config errors point: test_train_inputs.py.
 
 CI-sized: episodes are cut to 50 steps (reserved config key ``max_episode_steps``), networks to
 64x64, runs to a few hundred steps. Subprocesses run in a temporary folder outside the clone,
@@ -7,10 +10,8 @@ with shipped configs named, not pathed: what an installed package sees.
 
 import os
 import shutil
-import signal
 import subprocess
 import sys
-import time
 import zipfile
 from pathlib import Path
 
@@ -268,16 +269,9 @@ def test_resume_picks_the_newest_checkpoint_when_it_is_newer(base_run, tmp_path)
     model = T.load_model("sac", run / "model.zip")
     assert model.num_timesteps >= 264
     model.load_replay_buffer(run / "replay_buffer.pkl")
-    # the checkpoint's buffer was loaded (an empty one would hold 64). SB3 runs callbacks after
-    # counting a step but before storing its transition, so a checkpoint buffer is one short.
-    assert model.replay_buffer.size() == model.num_timesteps - 1
-
-
-def test_resume_with_a_corrupt_model_names_the_file(base_run, tmp_path):
-    run = copy_run(base_run, tmp_path)
-    (run / "model.zip").write_bytes(b"not a zip file")
-    with pytest.raises(T.ModelLoadError, match=r"model\.zip.*not a readable SB3 model"):
-        T.main(["--resume", str(run), "--no-progress"])
+    # the checkpoint's buffer was loaded (an empty one would hold 64), and it is not one short:
+    # checkpoints are saved where SB3 has stored every counted step (a rollout boundary)
+    assert model.replay_buffer.size() == model.num_timesteps
 
 
 def test_resume_with_no_model_names_the_expected_path(base_run, tmp_path):
@@ -320,48 +314,6 @@ def test_load_policy_refuses_a_normalised_run_without_its_statistics(base_run, t
     (run / "vecnormalize.pkl").unlink()
     with pytest.raises(T.ModelLoadError, match="no VecNormalize statistics were found; looked at: .*vecnormalize.pkl"):
         L.load_policy(run)
-
-
-# ------------------------------------------------------------------------------ Ctrl-C
-def test_ctrl_c_saves_then_exits_130(tmp_path):
-    args = [
-        "--algo",
-        "sac",
-        "--total-timesteps",
-        "100000",
-        "--run-dir",
-        str(tmp_path),
-        "--eval-freq",
-        "0",
-        "--checkpoint-freq",
-        "100",
-        "--hyperparams",
-        "learning_starts=50",
-        *SMALL,
-    ]
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "dualarm_env.train", *args],
-        cwd=tmp_path,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    try:
-        deadline = time.time() + 90
-        while time.time() < deadline and not list(tmp_path.glob("*/checkpoints/model_100_steps.zip")):
-            assert proc.poll() is None, proc.communicate()[1][-2000:]
-            time.sleep(0.2)
-        time.sleep(0.5)
-        proc.send_signal(signal.SIGINT)
-        out, err = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 130, err[-2000:]
-    run = only_run(tmp_path)
-    assert "Interrupted at" in out and str(run) in out
-    assert (run / "model.zip").is_file() and (run / "replay_buffer.pkl").is_file()
-    assert T.load_model("sac", run / "model.zip").num_timesteps >= 100
 
 
 # ------------------------------------------------------------------------------ config validation
