@@ -85,6 +85,12 @@ ignores in a clone; ``--out results/benchmark`` from a clone's root refreshes th
   ones; ``(n=K)`` marks a metric defined in K episodes when K differs from the episode count;
 * ``summary.csv`` (the same numbers, full precision: ``<metric>_mean``, ``_std``, ``_n``),
   ``episodes.csv``;
+* while the episodes run, ``episodes.partial.csv``: every episode finished so far, rewritten
+  (atomically) after each finished chunk and removed once ``episodes.csv`` is written. A run
+  that stops early (an error, Ctrl-C: exit code 130) leaves it, and says on stderr how many
+  episodes it holds; the other files in ``--out`` are then those of an earlier, complete run,
+  if any (the ablation and the payload sweep keep ``ablation_episodes.partial.csv`` and
+  ``payload_episodes.partial.csv`` the same way);
 * ``metrics.png``: bar charts per policy of the success rate (95% CI), final errors, RMS joint
   jerk, object LDLJ, action change and internal force (mean, +- std);
 * ``curves_<policy>.png``: the first seed's episode -- master-arm joint angles
@@ -114,6 +120,9 @@ Errors (:class:`BenchmarkError`, a ValueError; the command exits with ``error: .
 before any episode runs: an unknown policy name (listing the valid ones), a model that does not
 exist, cannot be loaded, or whose spaces do not match its env (naming both shapes), malformed
 options (episodes < 1, a mass <= 0, ...), an action mode a scripted policy does not support.
+So is an ``--out`` the results cannot be written to (:class:`~dualarm_env.exceptions.OutputError`):
+a path through a regular file, a folder where no file can be created (read-only, immutable,
+``/proc``), or a folder standing where one of the run's files goes.
 
 Parallelism: episodes are split into chunks of at most 10 per policy, run by a
 ``concurrent.futures.ProcessPoolExecutor`` of ``--workers`` processes (default ``os.cpu_count()``;
@@ -168,7 +177,7 @@ from .benchmark_report import (
     wilson_interval,
     write_csv,
 )
-from .exceptions import DualArmError
+from .exceptions import DualArmError, OutputError
 from .io import atomic_write_text, ensure_writable
 from .params import ACTION_MODES
 from .tasks import TASK_PRESETS
@@ -324,7 +333,9 @@ def _run_benchmark(
     """The main run: every policy on every seed; summary.md/.csv, episodes.csv, plots."""
     for s in specs:
         s["payload"] = _fixed_payload(opts)
-    records, traces = run_jobs(specs, seeds, opts.workers, trace=not opts.no_plots)
+    records, traces, episodes_csv = _run_kept(
+        specs, seeds, opts.workers, out, "episodes", EPISODE_FIELDS, trace=not opts.no_plots
+    )
     rows = [
         summarize(
             [r for r in records if r["policy"] == s["name"]],
@@ -345,9 +356,8 @@ def _run_benchmark(
         ]
     )
     print(text)
-    files = [atomic_write_text(out / "summary.md", text)]
+    files = [episodes_csv, atomic_write_text(out / "summary.md", text)]
     files.append(write_csv(out / "summary.csv", rows, summary_fields([k for k, _ in lead])))
-    files.append(write_csv(out / "episodes.csv", records, EPISODE_FIELDS))
     if not opts.no_plots:
         files.append(plot_metrics(rows, out / "metrics.png"))
         for s in specs:
@@ -385,6 +395,7 @@ def main(argv: list[str] | None = None) -> dict:
     for n in notes:
         print(n, flush=True)
     out = ensure_writable(opts.out, "--out")  # before any episode: a bad folder fails now
+    _check_outputs(out, _output_names(opts, specs))
     result: dict[str, Any] = {
         "out": out,
         "files": [],
@@ -414,7 +425,75 @@ def cli(argv: list[str] | None = None) -> int:
         return 1
     except SystemExit as exc:  # --help (0), usage errors (2)
         return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+    except KeyboardInterrupt:  # what had finished is on disk (see _run_kept), and said so
+        print("interrupted", file=sys.stderr)
+        return 130
     return 0
+
+
+# ---------------------------------------------------------------------------------------------
+# Output files: checked before the first episode, episodes kept as they finish
+# ---------------------------------------------------------------------------------------------
+def _output_names(opts, specs: list[dict]) -> list[str]:
+    """The files this run writes into ``--out``."""
+    names = []
+    if opts.ablation:
+        names += ["ablation.md", "ablation.csv", "ablation_episodes.csv", "ablation_episodes.partial.csv"]
+    if opts.payload_sweep:
+        names += ["payload.md", "payload.csv", "payload_episodes.csv", "payload_episodes.partial.csv"]
+    if not (opts.ablation or opts.payload_sweep):
+        names += ["summary.md", "summary.csv", "episodes.csv", "episodes.partial.csv"]
+        if not opts.no_plots:
+            names += ["metrics.png"] + [f"curves_{_safe_name(s['name'])}.png" for s in specs]
+    return names
+
+
+def _check_outputs(out: Path, names: list[str]) -> None:
+    """OutputError if a file the run writes cannot be replaced: a folder stands where it goes.
+
+    (Writes are atomic renames, which replace a file or a symbolic link but never a folder; the
+    folder itself was checked by :func:`~dualarm_env.io.ensure_writable`.)
+    """
+    for name in names:
+        path = out / name
+        if path.is_dir() and not path.is_symlink():
+            raise OutputError(
+                f"--out {str(out)!r} cannot take the results: {str(path)!r} is a folder, "
+                f"where the benchmark writes its file {name!r}"
+            )
+
+
+def _run_kept(
+    specs: list[dict], seeds: list[int], workers: int, out: Path, stem: str, fields, **kw
+) -> tuple[list[dict], dict, Path]:
+    """:func:`run_jobs`, keeping the finished episodes on disk while it runs.
+
+    After every finished chunk, ``<stem>.partial.csv`` holds every episode finished so far (the
+    ``<stem>.csv`` columns); after the run, ``<stem>.csv`` holds them all and the partial file
+    is removed. On an error or Ctrl-C the partial file stays, and a note on stderr says how many
+    episodes it holds. Returns ``(records, traces, path of <stem>.csv)``.
+    """
+    partial = out / f"{stem}.partial.csv"
+    partial.unlink(missing_ok=True)  # a previous interrupted run's: this run replaces --out's files
+    total, kept = len(specs) * len(seeds), [0]
+
+    def keep(records: list[dict]) -> None:
+        write_csv(partial, records, fields)
+        kept[0] = len(records)
+
+    try:
+        records, traces = run_jobs(specs, seeds, workers, on_progress=keep, **kw)
+    except BaseException:
+        what = (
+            f"{kept[0]} of {total} episodes had finished; they are in {partial}"
+            if kept[0]
+            else "no episode had finished"
+        )
+        print(f"note: the benchmark stopped before its end: {what}", file=sys.stderr, flush=True)
+        raise
+    path = write_csv(out / f"{stem}.csv", records, fields)
+    partial.unlink(missing_ok=True)
+    return records, traces, path
 
 
 # ---------------------------------------------------------------------------------------------
@@ -460,7 +539,8 @@ ABLATION_METRICS = tuple(
 def _run_ablation(specs: list[dict], seeds: list[int], opts, out: Path, result: dict) -> None:
     for s in specs:
         s["payload"] = _fixed_payload(opts)
-    records, _ = run_jobs(specs, seeds, opts.workers, desc="ablation")
+    fields = ("policy", "mode", *EPISODE_FIELDS[1:], "physics_error")
+    records, _, episodes_csv = _run_kept(specs, seeds, opts.workers, out, "ablation_episodes", fields, desc="ablation")
     rows = []
     for s in specs:
         recs = [r for r in records if r["policy"] == s["name"] and r["mode"] == s["labels"]["mode"]]
@@ -491,12 +571,11 @@ def _run_ablation(specs: list[dict], seeds: list[int], opts, out: Path, result: 
         ]
     )
     print(text)
-    atomic_write_text(out / "ablation.md", text)
-    fields = summary_fields([k for k, _ in lead], ABLATION_METRICS) + ["physics_errors"]
+    row_fields = summary_fields([k for k, _ in lead], ABLATION_METRICS) + ["physics_errors"]
     result["files"] += [
-        out / "ablation.md",
-        write_csv(out / "ablation.csv", rows, fields),
-        write_csv(out / "ablation_episodes.csv", records, ("policy", "mode", *EPISODE_FIELDS[1:], "physics_error")),
+        episodes_csv,
+        atomic_write_text(out / "ablation.md", text),
+        write_csv(out / "ablation.csv", rows, row_fields),
     ]
     result["ablation"] = rows
     result["ablation_episodes"] = records
@@ -567,7 +646,10 @@ def _run_payload_sweep(specs: list[dict], seeds: list[int], opts, out: Path, res
                     "labels": {"payload": c["label"]},
                 }
             )
-    records, _ = run_jobs(jobs, seeds, opts.workers, desc="payload sweep")
+    fields = ("policy", "payload", *EPISODE_FIELDS[1:])
+    records, _, episodes_csv = _run_kept(
+        jobs, seeds, opts.workers, out, "payload_episodes", fields, desc="payload sweep"
+    )
     rows = []
     for j in jobs:
         recs = [r for r in records if r["policy"] == j["name"] and r["payload"] == j["labels"]["payload"]]
@@ -608,12 +690,10 @@ def _run_payload_sweep(specs: list[dict], seeds: list[int], opts, out: Path, res
         ]
     )
     print(text)
-    atomic_write_text(out / "payload.md", text)
-    fields = summary_fields([k for k, _ in lead], PAYLOAD_METRICS)
     result["files"] += [
-        out / "payload.md",
-        write_csv(out / "payload.csv", rows, fields),
-        write_csv(out / "payload_episodes.csv", records, ("policy", "payload") + EPISODE_FIELDS[1:]),
+        episodes_csv,
+        atomic_write_text(out / "payload.md", text),
+        write_csv(out / "payload.csv", rows, summary_fields([k for k, _ in lead], PAYLOAD_METRICS)),
     ]
     result["payload"] = rows
     result["payload_episodes"] = records

@@ -14,6 +14,7 @@ import multiprocessing
 import os
 import re
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -203,21 +204,42 @@ def _worker_init() -> None:
     os.environ["MKL_NUM_THREADS"] = "1"
 
 
-def run_jobs(specs: list[dict], seeds: list[int], workers: int, trace: bool = False, desc: str = "episodes"):
-    """Run every spec on every seed; return (records ordered by spec then seed, {spec key: trace})."""
+def run_jobs(
+    specs: list[dict],
+    seeds: list[int],
+    workers: int,
+    trace: bool = False,
+    desc: str = "episodes",
+    on_progress: Callable[[list[dict]], None] | None = None,
+):
+    """Run every spec on every seed; return (records ordered by spec then seed, {spec key: trace}).
+
+    ``on_progress``, if given, is called after every finished chunk with the records finished so
+    far (in the same order), so a caller can write them before the run ends: an exception or a
+    Ctrl-C then loses at most the chunks still running.
+    """
     chunk = max(1, min(MAX_CHUNK, math.ceil(len(seeds) / (2 * workers))))
     tasks = [(s, seeds[i : i + chunk], seeds[0] if trace else None) for s in specs for i in range(0, len(seeds), chunk)]
     results: dict[tuple[str, int], list[dict]] = {}
     traces: dict[str, dict] = {}
+
+    def ordered() -> list[dict]:
+        keys = [(s["key"], seeds[i]) for s in specs for i in range(0, len(seeds), chunk)]
+        return [r for k in keys if k in results for r in results[k]]
+
+    def finished(spec: dict, chunk_seeds: list[int], recs: list[dict], tr: dict | None) -> None:
+        results[(spec["key"], chunk_seeds[0])] = recs
+        if tr is not None:
+            traces[spec["key"]] = tr
+        bar.update(len(chunk_seeds))
+        if on_progress is not None:
+            on_progress(ordered())
+
     bar = _progress(len(specs) * len(seeds), desc)
     try:
         if workers == 1:
             for spec, chunk_seeds, ts in tasks:
-                recs, tr = _run_chunk(spec, chunk_seeds, ts)
-                results[(spec["key"], chunk_seeds[0])] = recs
-                if tr is not None:
-                    traces[spec["key"]] = tr
-                bar.update(len(chunk_seeds))
+                finished(spec, chunk_seeds, *_run_chunk(spec, chunk_seeds, ts))
         else:
             ctx = multiprocessing.get_context("spawn")  # no fork of a process that may hold torch threads
             with cf.ProcessPoolExecutor(
@@ -227,19 +249,17 @@ def run_jobs(specs: list[dict], seeds: list[int], workers: int, trace: bool = Fa
                 try:
                     for fut in cf.as_completed(futures):
                         spec, chunk_seeds, _ = futures[fut]
-                        recs, tr = fut.result()
-                        results[(spec["key"], chunk_seeds[0])] = recs
-                        if tr is not None:
-                            traces[spec["key"]] = tr
-                        bar.update(len(chunk_seeds))
+                        finished(spec, chunk_seeds, *fut.result())
                 except BaseException:
                     for f in futures:
                         f.cancel()
                     raise
     finally:
         bar.close()
-    ordered = [r for s in specs for i in range(0, len(seeds), chunk) for r in results[(s["key"], seeds[i])]]
-    return ordered, traces
+    records = ordered()
+    if len(records) != len(specs) * len(seeds):  # every chunk returns one record per seed
+        raise RuntimeError(f"{len(records)} episode records for {len(specs)} policies x {len(seeds)} seeds")
+    return records, traces
 
 
 class _NoBar:

@@ -6,9 +6,13 @@ episode of a shipped one. Subprocesses run in a temporary folder outside the clo
 """
 
 import csv
+import os
 import re
+import shutil
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +23,8 @@ pytest.importorskip("matplotlib")
 pytest.importorskip("stable_baselines3")
 
 from dualarm_env import benchmark as B  # noqa: E402
-from dualarm_env import learned  # noqa: E402
+from dualarm_env import benchmark_episodes, learned  # noqa: E402
+from dualarm_env.exceptions import OutputError  # noqa: E402
 from dualarm_env.layout import OBS  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -88,6 +93,7 @@ def test_outputs_exist_and_pngs_are_pngs(small_run):
         assert (out / name).is_file(), name
     for png in out.glob("*.png"):
         assert png.read_bytes()[:8] == PNG_MAGIC, png
+    assert not (out / "episodes.partial.csv").exists()  # a complete run removes its progress file
     assert (out / "summary.md").read_text().strip() in stdout  # the table is printed too
 
 
@@ -182,13 +188,148 @@ def test_unknown_policy_errors_before_running_and_lists_the_valid_names(tmp_path
     assert not (tmp_path / "out").exists()  # nothing ran, nothing written
 
 
-def test_an_unwritable_out_fails_before_running(tmp_path, monkeypatch):
-    from dualarm_env.exceptions import OutputError
+@pytest.fixture
+def read_only_dir(tmp_path):
+    """An existing folder in which no file can be created, also for root (the tests run as root,
+    for whom chmod does not stop writes): made immutable with ``chattr +i`` as root, ``chmod 555``
+    otherwise. Skips where neither works (e.g. root on a file system without the attribute)."""
+    folder = tmp_path / "read_only"
+    folder.mkdir()
+    if os.geteuid() == 0:
+        if shutil.which("chattr") is None:
+            pytest.skip("root without chattr: no way to make a folder read-only")
+        made = subprocess.run(["chattr", "+i", str(folder)], capture_output=True, text=True)
+        undo = lambda: subprocess.run(["chattr", "-i", str(folder)], check=True)
+        if made.returncode != 0:
+            pytest.skip(f"chattr +i failed here: {made.stderr.strip()}")
+    else:
+        folder.chmod(0o555)
+        undo = lambda: folder.chmod(0o755)
+    try:
+        try:
+            (folder / "probe").write_text("")
+        except OSError:
+            pass
+        else:
+            undo()
+            pytest.skip(f"{folder} stayed writable")
+        yield folder
+    finally:
+        undo()
 
+
+def _no_episodes(monkeypatch):
     monkeypatch.setattr(B, "run_jobs", lambda *a, **k: pytest.fail("episodes ran"))
+
+
+def test_out_under_a_regular_file_fails_before_running(tmp_path, monkeypatch):
+    _no_episodes(monkeypatch)
     (tmp_path / "taken").write_text("a file, not a folder")
     with pytest.raises(OutputError, match="is a file, not a folder"):
         B.main(["--policies", "joint", "--episodes", "1", "--out", str(tmp_path / "taken" / "out")])
+    assert (tmp_path / "taken").read_text() == "a file, not a folder"
+
+
+def test_an_existing_read_only_out_fails_before_running(read_only_dir, monkeypatch, capsys):
+    _no_episodes(monkeypatch)
+    with pytest.raises(OutputError, match=re.escape(repr(str(read_only_dir))) + " is not writable"):
+        B.main(["--policies", "joint", "--episodes", "1", "--out", str(read_only_dir)])
+    assert B.cli(["--policies", "joint", "--episodes", "1", "--out", str(read_only_dir / "sub")]) == 1
+    assert "error: --out" in capsys.readouterr().err
+    assert list(read_only_dir.iterdir()) == []
+
+
+@pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="needs Linux's /proc")
+def test_an_out_where_the_kernel_refuses_files_fails_before_running(monkeypatch):
+    # /proc exists and is a folder, but no file can be created in it, not even by root
+    _no_episodes(monkeypatch)
+    with pytest.raises(OutputError, match="'/proc' is not writable"):
+        B.main(["--policies", "joint", "--episodes", "1", "--out", "/proc"])
+
+
+def test_a_folder_where_a_result_file_goes_fails_before_running(tmp_path, monkeypatch):
+    # the atomic writes replace files, never folders: this would fail after every episode had run
+    _no_episodes(monkeypatch)
+    (tmp_path / "out" / "episodes.csv").mkdir(parents=True)
+    with pytest.raises(OutputError, match=r"episodes\.csv' is a folder"):
+        B.main(["--policies", "joint", "--episodes", "1", "--out", str(tmp_path / "out"), "--no-plots"])
+    (tmp_path / "abl" / "ablation.md").mkdir(parents=True)
+    with pytest.raises(OutputError, match=r"ablation\.md' is a folder"):
+        B.main(["--ablation", "--policies", "joint", "--episodes", "1", "--out", str(tmp_path / "abl")])
+    (tmp_path / "plots" / "curves_joint.png").mkdir(parents=True)
+    with pytest.raises(OutputError, match=r"curves_joint\.png' is a folder"):
+        B.main(["--policies", "joint", "--episodes", "1", "--out", str(tmp_path / "plots")])
+
+
+def test_cli_names_an_out_under_a_file_without_a_traceback(tmp_path):
+    (tmp_path / "taken").write_text("")
+    r = run_cli(["--policies", "joint", "--episodes", "1", "--out", str(tmp_path / "taken" / "out")], cwd=tmp_path)
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert "error: --out" in r.stderr and "is a file, not a folder" in r.stderr
+    assert "Traceback" not in r.stderr and "episodes" not in r.stderr.split("error:")[0]
+
+
+# ------------------------------------------------------------------------------ nothing lost
+def _stop_on_episode(monkeypatch, n: int, exc: BaseException):
+    """Make the n-th episode (1-based) of this process raise ``exc``."""
+    real, calls = benchmark_episodes.run_episode, [0]
+
+    def run_episode(*a, **k):
+        calls[0] += 1
+        if calls[0] == n:
+            raise exc
+        return real(*a, **k)
+
+    monkeypatch.setattr(benchmark_episodes, "run_episode", run_episode)
+
+
+@pytest.mark.parametrize("exc", [KeyboardInterrupt(), RuntimeError("a bug in episode 3")], ids=["ctrl-c", "error"])
+def test_finished_episodes_are_on_disk_when_a_run_stops(exc, tmp_path, monkeypatch, capsys):
+    # 4 episodes in chunks of 2 (one worker): the third episode stops the run, the first chunk is kept
+    out = tmp_path / "out"
+    _stop_on_episode(monkeypatch, 3, exc)
+    args = ["--policies", "joint", "--episodes", "4", "--workers", "1", "--no-plots", "--out", str(out)]
+    if isinstance(exc, KeyboardInterrupt):
+        assert B.cli(args) == 130
+    else:
+        with pytest.raises(RuntimeError, match="a bug in episode 3"):
+            B.main(args)
+    rows = read_csv(out / "episodes.partial.csv")
+    assert list(rows[0]) == list(B.EPISODE_FIELDS)
+    assert [(r["policy"], int(r["seed"])) for r in rows] == [("joint", B.SEED_BASE), ("joint", B.SEED_BASE + 1)]
+    assert all(r["success"] == "True" for r in rows)
+    assert not (out / "episodes.csv").exists() and not (out / "summary.csv").exists()
+    err = capsys.readouterr().err
+    assert f"2 of 4 episodes had finished; they are in {out / 'episodes.partial.csv'}" in err
+
+
+def test_ctrl_c_keeps_the_finished_chunks_of_worker_processes(tmp_path):
+    # a real SIGINT to the command while two worker processes run chunks of 5 episodes
+    out = tmp_path / "out"
+    args = ["--policies", "random", "--episodes", "20", "--workers", "2", "--no-plots", "--out", str(out)]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "dualarm_env.benchmark", *args],
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    partial = out / "episodes.partial.csv"
+    deadline = time.monotonic() + 120  # a guard against a hang, not a timing
+    while not partial.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stdout + stderr
+    assert "interrupted" in stderr and "Traceback" not in stderr
+    rows = read_csv(partial)
+    n = len(rows)
+    assert 5 <= n < 20 and n % 5 == 0  # whole chunks of 5 episodes (20 / (2 x 2 workers))
+    assert f"{n} of 20 episodes had finished" in stderr
+    seeds = sorted(int(r["seed"]) for r in rows)
+    assert len(set(seeds)) == n and all(B.SEED_BASE <= s < B.SEED_BASE + 20 for s in seeds)
+    assert all(r["success"] == "False" and r["steps"] == "250" for r in rows)
+    assert not (out / "episodes.csv").exists()
 
 
 def test_cli_reports_errors_without_a_traceback(tmp_path, capsys):
@@ -205,7 +346,8 @@ def test_shipped_policy_by_name_from_anywhere_without_the_trainer(tmp_path):
     # directory, and the trainer never imported (the learned policy loads through dualarm_env.learned)
     code = (
         "import sys; from dualarm_env.benchmark import cli; "
-        "rc = cli(['--policies', 'sac_master_lowpass,joint', '--episodes', '1', '--workers', '1', '--no-plots']); "
+        "rc = cli(['--policies', 'sac_master_lowpass,joint', '--episodes', '1', '--seed-base', '1000001', "
+        "'--workers', '1', '--no-plots']); "
         "assert 'dualarm_env.train' not in sys.modules; raise SystemExit(rc)"
     )
     r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=180)
@@ -335,6 +477,46 @@ def test_learned_policies_shipped_and_from_a_path(tmp_path, monkeypatch):
         ["--episodes", "1", "--workers", "1", "--out", str(tmp_path / "out2"), "--no-plots", "--seed-base", "5"]
     )
     assert [r["policy"] for r in out["summary"]] == ["joint", "cartesian", "sac_tiny", "random"]
+
+
+def test_counts_tell_successes_from_grasp_breaks_and_time_limits(tmp_path):
+    # Three policies built to end their episodes three ways, 2 episodes each: ``joint`` reaches
+    # the goal (terminated by success); ``breaker``, a model trained with grip_force_limit 1 mN
+    # (its config's env_kwargs, which the benchmark keeps), breaks both grasps on its first step
+    # (terminated, no success); ``random`` never arrives (truncated at 250 steps). A benchmark
+    # that took every terminated episode for a success would count 2 for ``breaker``.
+    breaker = _save_tiny_sac(tmp_path / "breaker", {"action_mode": "master", "grip_force_limit": 1e-3})
+    out = tmp_path / "out"
+    B.main(
+        ["--policies", f"joint,{breaker},random", "--episodes", "2", "--workers", "1", "--no-plots", "--out", str(out)]
+    )
+    expected = {  # policy: (successes, grasp breaks, steps of each episode or None)
+        "joint": (2, 0, None),
+        "breaker": (0, 2, "1"),
+        "random": (0, 0, "250"),
+    }
+    episodes = read_csv(out / "episodes.csv")
+    summary = {r["policy"]: r for r in read_csv(out / "summary.csv")}
+    table = md_rows((out / "summary.md").read_text())
+    for policy, (succ, breaks, steps) in expected.items():
+        eps = [r for r in episodes if r["policy"] == policy]
+        assert [r["success"] for r in eps] == ["True"] * succ + ["False"] * (2 - succ), policy
+        assert [r["grasp_broken"] for r in eps] == ["True"] * breaks + ["False"] * (2 - breaks), policy
+        if steps is not None:
+            assert [r["steps"] for r in eps] == [steps, steps]
+        row = summary[policy]
+        assert (row["episodes"], row["successes"], row["grasp_breaks"]) == ("2", str(succ), str(breaks))
+        assert float(row["success_rate"]) == succ / 2
+        (cell,) = table[policy]
+        assert (cell["success"], cell["grasp breaks"]) == (f"{succ}/2", str(breaks))
+    # Wilson 95% intervals of 2/2 and 0/2 (z = 1.959964): (0.342380, 1) and (0, 0.657620)
+    assert (float(summary["joint"]["ci_low"]), float(summary["joint"]["ci_high"])) == pytest.approx((0.342380, 1.0))
+    for policy in ("breaker", "random"):
+        assert (float(summary[policy]["ci_low"]), float(summary[policy]["ci_high"])) == pytest.approx((0.0, 0.657620))
+    # time to success is averaged over the successes only: undefined for breaker and random
+    assert summary["joint"]["time_to_success_n"] == "2"
+    assert summary["breaker"]["time_to_success_mean"] == summary["random"]["time_to_success_mean"] == ""
+    assert [r["time_to_success"] for r in episodes if r["policy"] == "breaker"] == ["", ""]
 
 
 def test_a_normalised_policy_without_its_statistics_is_refused(tmp_path):

@@ -92,8 +92,11 @@ def test_carry_step_holds_the_grasp_and_reaches_the_goal(result):
     out, s = result
     c = s["step4_carry"]["checks"]
     assert c["carry_grasp_breaks"]["value"] == 0
-    assert c["carry_grasp_error_pos"]["value"] < 2e-3
-    assert c["carry_grasp_error_rot"]["value"] < 1.0
+    # the hands hold the bar rigidly: measured 4.1e-5 m and 0.072 deg here (quick, 2 s), 3.0e-5 m
+    # and 0.071 deg in the full 5 s run; the bounds leave a factor of about 2.5, not paper.py's
+    # looser TOLERANCES (2e-3 m, 1 deg), which a grasp slipping by a millimetre would still pass
+    assert c["carry_grasp_error_pos"]["value"] < 1e-4
+    assert c["carry_grasp_error_rot"]["value"] < 0.2
     assert c["carry_final_pos_error"]["value"] < 0.01
     header, data = read_csv(out / "step4_carry.csv")
     assert header[0] == "time[s]" and "twist_residual[m/s]" in header

@@ -1,4 +1,4 @@
-"""The shipped trained policies load by name, without training, and carry the bar on held-out seeds."""
+"""The shipped trained policies load by name, without training, and carry the bar on every held-out seed."""
 
 import gymnasium as gym
 import numpy as np
@@ -11,10 +11,15 @@ from dualarm_env.learned import POLICY_DIR, load_policy, shipped_policies
 pytest.importorskip("stable_baselines3")
 
 SHIPPED = shipped_policies()
+SEEDS = (
+    2_000_000,
+    2_000_001,
+    2_000_002,
+)  # held out: training uses its run seed (+ 10_000), the benchmark 1_000_000 + i
 
 
 def test_policies_are_shipped_in_the_package_with_their_records():
-    assert set(SHIPPED) >= {"sac_master", "sac_master_lowpass", "sac_master_nosmooth"}, SHIPPED
+    assert set(SHIPPED) == {"sac_master_lowpass"}, SHIPPED
     for name, folder in SHIPPED.items():
         assert folder == POLICY_DIR / name and folder.is_dir()
         for file in ("model.zip", "config.yaml", "RECORD.md", "vecnormalize.pkl"):
@@ -31,15 +36,17 @@ def test_shipped_policy_runs_held_out_episodes(name):
     assert policy.path == folder / "model.zip" and policy.stats_path == folder / "vecnormalize.pkl"
     assert policy.config == config and load_policy(folder).path == policy.path
     assert policy.model.observation_space.shape == env.observation_space.shape
-    successes = 0
-    for seed in (2_000_000, 2_000_001, 2_000_002):
+    for seed in SEEDS:
         obs, _ = env.reset(seed=seed)
         for _ in range(250):
             action, _ = policy.predict(obs[None], deterministic=True)
             obs, _, term, trunc, info = env.step(action[0])
             if term or trunc:
                 break
+        # the benchmark measures 89/100 at rest on its seeds (results/benchmark); on these
+        # held-out ones every episode ends the same way: at rest at the goal, grasps intact,
+        # no collision, before the time limit (seeds 2_000_000-2_000_009 all do)
+        assert info["collision_count"] == 0, f"{name} collided on seed {seed}"
         assert not info["grasp_broken"], f"{name} broke the grasp on seed {seed}"
+        assert info["is_success"] and term and not trunc, f"{name} did not reach the goal on seed {seed}"
         assert np.all(np.isfinite(obs))
-        successes += info["is_success"]
-    assert successes >= 2, f"{name}: {successes}/3 successes"

@@ -1,4 +1,4 @@
-# Resolved by train/train.py; resume with: python train/train.py --resume runs/sac_lowpass_s0
+# Resolved by dualarm-train; resume with: dualarm-train --resume runs/sac_lowpass_rest_s0
 algo: sac
 env_id: DualArmCarry-v0
 seed: 0
@@ -29,19 +29,28 @@ env_kwargs_effective:
   joint_jerk_weight: 2.0e-08
   internal_force_weight: 0.01
   drop_weight: 50.0
+  collision_weight: 50.0
   success_pos_tol: 0.01
   success_rot_tol_deg: 5.0
+  success_criterion: rest
+  rest_linear_speed: 0.01
+  rest_angular_speed: 0.05
+  rest_dwell: 0.1
   terminate_on_success: true
+  terminate_on_grasp_break: true
+  terminate_on_collision: true
   grip_force_limit: 30.0
   grip_torque_limit: 3.0
   object_mass_range: [0.3, 0.5]
   com_offset_range: 0.02
+  joint_noise_std: 0.0
+  joint_bias_std: 0.0
+  observation_delay: 0
+  action_latency: 0
+  actuator_gain_spread: 0.0
+  damping_spread: 0.0
+  object_friction_range: null
   max_episode_steps: 250
-  config: null
-  render_mode: null
-  width: 480
-  height: 480
-  camera_name: front
 hyperparams:
   learning_rate: 0.00073
   buffer_size: 300000
@@ -59,10 +68,10 @@ eval: {freq: 10000, episodes: 10, seed: 10000, deterministic: true}
 checkpoint_freq: 50000
 device: cpu
 torch_threads: 1
-command: python train/train.py --algo sac --config configs/sac_lowpass.yaml --seed 0 --run-name sac_lowpass_s0
+command: dualarm-train --algo sac --config sac_lowpass --seed 0 --run-dir runs --run-name sac_lowpass_rest_s0
   --no-progress
-created: '2026-12-13T03:48:08'
+created: '2026-12-13T09:58:32'
 versions: {python: 3.11.7, stable_baselines3: 2.9.2, torch: 2.13.0+cpu, gymnasium: 1.4.0, mujoco: 4.0.1,
   numpy: 2.4.6, dualarm_env: 0.1.0}
 resumes: []
-run_dir: runs/sac_lowpass_s0
+run_dir: runs/sac_lowpass_rest_s0
