@@ -124,8 +124,8 @@ TOLERANCES = {
     "servo_joint_error": 1e-3,  # [rad]: max |q_servo - q_spline|
     "servo_ee_pos_error": 1e-3,  # [m]: max |p_servo - p_prescribed|
     "mujoco_warnings": 0,  # count: must be 0
-    "carry_grasp_error_pos": 2e-3,  # [m]: hands' relative position drift during the carry
-    "carry_grasp_error_rot": 1.0,  # [deg]: hands' relative rotation drift during the carry
+    "carry_grasp_error_pos": 1e-4,  # [m]: hands' relative position drift during the carry (3e-5 measured; 1.2e-4 without the closure feedback)
+    "carry_grasp_error_rot": 0.2,  # [deg]: hands' relative rotation drift during the carry (0.07 measured; 0.15 without the feedback)
     "carry_twist_residual": 0.01,  # [m/s]: slave hand velocity vs the master's rigid-body transfer
     "carry_final_pos_error": 0.01,  # [m]: object vs goal at the end of the carry
     "carry_grasp_breaks": 0,  # count: must be 0
