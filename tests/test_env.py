@@ -315,12 +315,13 @@ def test_constraint_holds_under_random_actions(mode):
     for seed in range(20):
         broken, gp, gr = _episode_stats(mode, seed)
         assert not broken, f"{mode} seed {seed}: grasp broke"
-        assert gp < 0.002 and gr < np.deg2rad(1.0), f"{mode} seed {seed}: {gp} m, {gr} rad"
+        # results/constraint.md: at most 0.59 mm and 0.36 deg over these episodes
+        assert gp < 0.001 and gr < np.deg2rad(0.5), f"{mode} seed {seed}: {gp} m, {gr} rad"
 
 
-def test_free_mode_breaks_the_grasp_in_most_episodes():
+def test_free_mode_breaks_the_grasp_in_every_episode():
     broken = sum(_episode_stats("free", seed)[0] for seed in range(20))
-    assert broken >= 11
+    assert broken == 20  # results/constraint.md: 20 / 20
 
 
 def test_rgb_render_shows_arms_and_object():
