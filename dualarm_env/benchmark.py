@@ -1,5 +1,9 @@
 """Benchmark scripted against learned policies on ``DualArmCarry-v0``: success, accuracy, smoothness, forces.
 
+(Over 600 lines for now: the command and its three studies (main table, constraint ablation,
+payload sweep) with the partial-results bookkeeping; the studies are to move out, as the
+episodes and the report already did.)
+
 Usage (from any directory, after ``pip install dualarm-env[train]``; ``python -m
 dualarm_env.benchmark`` and, in a clone, ``python train/benchmark.py`` work the same)::
 

@@ -1,8 +1,9 @@
 """``DualArmCarry-v0``: two arms carry one grasped bar to a goal pose (MuJoCo, Gymnasium).
 
-(Over 600 lines on purpose: about 210 of them are the class docstring, which is the env's
-specification; the rest is one step pipeline and its reset, kept together so it reads top to
-bottom. Argument checks and pose helpers live in :mod:`dualarm_env.env_checks`.)
+(Over 600 lines: about 280 of them are the class docstring, which is the env's specification,
+and the rest is one step pipeline and its reset, kept together so it reads top to bottom. The
+collision bookkeeping and the sim-to-real knobs, added last, are the next to move into a module
+of their own; argument checks and pose helpers live in :mod:`dualarm_env.env_checks`.)
 """
 
 from __future__ import annotations

@@ -1,5 +1,8 @@
 """Sweeps of seeds, configs and hyperparameters: many ``dualarm-train`` runs on a Ray cluster, local by default.
 
+(Over 600 lines for now: the command, the trial supervisor that lets a trainer save when Ray
+kills its worker, and the results tables are in one file; they are to split into the three.)
+
 Usage (after ``pip install dualarm-env[train,sweep]``; ``python -m dualarm_env.sweep`` works the same)::
 
     dualarm-sweep --configs sac,sac_lowpass --seeds 0-2                  # 2 configs x 3 seeds on this machine
