@@ -220,20 +220,16 @@ def test_observation_delay_returns_the_observation_of_k_steps_ago():
 
 
 def test_action_latency_delays_the_commands_motion_by_one_step():
-    env0 = DualArmCarryEnv()
-    env1 = DualArmCarryEnv(action_latency=1)
-    env0.reset(seed=5)
-    env1.reset(seed=5)
+    """With action_latency=1 the arms move as a latency-free env given the same commands one
+    step later (a zero command first): the joint angles agree bitwise."""
     rng = np.random.default_rng(1)
     actions = 0.3 * rng.uniform(-1, 1, (20, 6))
-    env0.step(np.zeros(6))  # env0 gets the commands one step later by hand
-    for k in range(19):
-        o0, *_ = env0.step(actions[k])
-        o1, *_ = env1.step(actions[k] if k > -1 else None)
-        if k >= 1:
-            pass
-    # after step k (k >= 1) env1 has applied actions[0..k-1]; env0 has applied 0, actions[0..k-1]
-    np.testing.assert_array_equal(env1.data.qpos[:12], _qpos_after(actions[:19], latency=1))
+    late = DualArmCarryEnv(action_latency=1)
+    late.reset(seed=5)
+    for a in actions:
+        late.step(a)
+    np.testing.assert_array_equal(late.data.qpos[:12], _qpos_after(actions, latency=1))
+    assert not np.array_equal(late.data.qpos[:12], _qpos_after(actions, latency=0))
 
 
 def _qpos_after(actions, latency):
