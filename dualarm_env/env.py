@@ -42,6 +42,7 @@ from .layout import (
     obs_bounds,
 )
 from .params import ACTION_MODES, PARAM_NAMES, EnvParams
+from .residual import ResidualBase
 from .tasks import TASK_PRESETS, hold, pose_table
 
 __all__ = ["DualArmCarryEnv", "ACTION_MODES", "TASK_PRESETS", "sync_horizon"]
@@ -94,8 +95,14 @@ class DualArmCarryEnv(MujocoEnv):
     is that factor and ``info["cond_left"]``/``info["cond_right"]`` the Jacobians' condition
     numbers. In ``"free"`` mode rates are clipped per joint.
 
+    Residual actions (``residual_base="cartesian"`` or ``"joint"``, :mod:`dualarm_env.residual`):
+    the command the table above reads is ``u_t = clip(b_t + residual_scale c_t, -1, 1)``, with
+    ``b_t`` the scripted quintic carry's action (:mod:`dualarm_env.policies`, its plan made at
+    reset from the first observation, duration times ``residual_duration_scale``) for the latest
+    observation; a zero action is the scripted carry.
+
     ## Observation Space
-    ``Box(low, high, (58,) or (64,), float32)``; world frame, quaternions (w, x, y, z); every entry
+    ``Box(low, high, (58,) or (64,), float32)`` (65 or 77 with a residual base); world frame, quaternions (w, x, y, z); every entry
     is clipped to the range below. The layout is defined once, by name, in
     :data:`dualarm_env.layout.OBS` (``obs[OBS["goal_pos"]]``); a test holds this table to it:
 
@@ -118,6 +125,8 @@ class DualArmCarryEnv(MujocoEnv):
     | 50 | grasp rotation error | rad | 0 to pi |
     | 51 | fraction of the episode elapsed, step / ``max_episode_steps`` (the TimeLimit's horizon) | - | 0 to 1 |
     | 52- | previous command ``c_t`` (6 or 12 entries; the clipped action when ``action_smoothing`` = 0) | - | +-1 |
+    | next (residual only) | the scripted carry's action ``b_t`` for the next step (6 or 12) | - | +-1 |
+    | last (residual only) | plan phase, time since reset / the base plan's duration, clipped | - | 0 to 1 |
 
     ## Rewards
     ``reward = sum of info["reward_<term>"]``:
@@ -237,6 +246,9 @@ class DualArmCarryEnv(MujocoEnv):
     | actuator_gain_spread | 0.0 | servo kp and kv each scaled by U(1 - s, 1 + s) per actuator at reset, s in [0, 0.5] |
     | damping_spread | 0.0 | joint damping scaled by U(1 - s, 1 + s) per joint at reset, s in [0, 0.5] |
     | object_friction_range | None | the bar's sliding friction U(low, high) at reset; None: the model's (1.0) |
+    | residual_base | None | None, or the scripted carry the action corrects: "cartesian" (modes object, master) or "joint" (master, projected) |
+    | residual_scale | 0.2 | with residual_base: the command is ``clip(b_t + residual_scale c_t)``, in (0, 1] |
+    | residual_duration_scale | 1.0 | with residual_base: the base plan's duration over the planner's default, in (0, 4] |
     | max_episode_steps | None | horizon of the elapsed-time observation [steps]: None takes ``gymnasium.make``'s TimeLimit (``make(..., max_episode_steps=N)``), else 250; give it only for a raw env |
     | render_mode | None | "human", "rgb_array" or "depth_array" |
     | width | 480 | render width [px], 1 to 8192 |
@@ -272,7 +284,7 @@ class DualArmCarryEnv(MujocoEnv):
         self._task = dict(TASK_PRESETS[self.params.task])
         self._table = pose_table(self.params.task)
         self._n_act = 6 if self.params.action_mode in ("master", "object") else 12
-        self._obs_low, self._obs_high = obs_bounds(self._n_act)
+        self._obs_low, self._obs_high = obs_bounds(self._n_act, residual=self.params.residual_base is not None)
         observation_space = spaces.Box(self._obs_low, self._obs_high, dtype=np.float32)
         MujocoEnv.__init__(
             self,
@@ -293,6 +305,12 @@ class DualArmCarryEnv(MujocoEnv):
         default_horizon = _DEFAULT_HORIZON if self.params.max_episode_steps is None else self.params.max_episode_steps
         self._horizon = default_horizon
         self._setup_indices()
+        p = self.params
+        self._residual: ResidualBase | None = None  # the scripted carry a residual action corrects
+        if p.residual_base is not None:
+            self._residual = ResidualBase(
+                self, p.residual_base, p.residual_scale, p.residual_duration_scale, self._n_act
+            )
 
     def _check_camera(self, camera_name: str | None, camera_id: int | None) -> None:
         cameras = [self.model.camera(i).name for i in range(self.model.ncam)]
@@ -641,11 +659,12 @@ class DualArmCarryEnv(MujocoEnv):
         a = self._check_action(action)
         b = self._p.action_smoothing
         c = a if b == 0 else b * self._command + (1.0 - b) * a  # the low-pass, when on
+        u = c if self._residual is None else self._residual.command(c)  # the scripted carry + c
         if self._p.action_latency:  # the servos get the command of action_latency steps ago
-            self._cmd_fifo.append(c)
+            self._cmd_fifo.append(u)
             qd, scale, cond_l, cond_r = self._joint_rates(self._cmd_fifo.popleft())
         else:
-            qd, scale, cond_l, cond_r = self._joint_rates(c)
+            qd, scale, cond_l, cond_r = self._joint_rates(u)
         kernels.advance_reference(self._q_ref, qd, self._dt_ctrl, self._ff, self._ctrl_lo, self._ctrl_hi, self._ctrl)
         mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
         self._elapsed += 1
@@ -665,6 +684,8 @@ class DualArmCarryEnv(MujocoEnv):
         )
         if self._noisy or self._p.observation_delay:
             obs = self._sensor_view(obs)
+        if self._residual is not None:
+            self._residual.observe(obs, self._elapsed * self._dt_ctrl)
         self._prev_action = a
         self._command = c
         if self.render_mode == "human":
@@ -888,6 +909,8 @@ class DualArmCarryEnv(MujocoEnv):
             for _ in range(self._p.observation_delay):  # until then the delayed view sees the start
                 self._obs_fifo.append(self._noisy_copy(obs))
             obs = self._sensor_view(obs)
+        if self._residual is not None:
+            self._residual.start(obs)
         return obs
 
     # ------------------------------------------------------------------ the imperfect robot

@@ -17,7 +17,17 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["ObsField", "OBS_FIELDS", "OBS", "OBS_FIXED_SIZE", "obs_size", "obs_bounds", "MEAS_SIZE"]
+__all__ = [
+    "ObsField",
+    "OBS_FIELDS",
+    "RESIDUAL_FIELDS",
+    "OBS",
+    "OBS_FIXED_SIZE",
+    "obs_size",
+    "obs_bounds",
+    "residual_slices",
+    "MEAS_SIZE",
+]
 
 
 class ObsField(NamedTuple):
@@ -66,15 +76,29 @@ OBS["qd"] = slice(OBS["qd_left"].start, OBS["qd_right"].stop)
 OBS_FIXED_SIZE = OBS["command"].start  # entries before the command (52)
 
 
-def obs_size(n_act: int) -> int:
-    return OBS_FIXED_SIZE + n_act
+#: Appended after ``command`` when the action is a residual on a scripted carry (``residual_base``).
+RESIDUAL_FIELDS: tuple[ObsField, ...] = (
+    ObsField("base_action", -1, "-", -1.0, 1.0, "the scripted carry's action for the next step (action units)"),
+    ObsField("plan_phase", 1, "-", 0.0, 1.0, "time since reset over the base plan's duration, clipped to 1"),
+)
 
 
-def obs_bounds(n_act: int) -> tuple[np.ndarray, np.ndarray]:
+def obs_size(n_act: int, residual: bool = False) -> int:
+    return OBS_FIXED_SIZE + n_act + (n_act + 1 if residual else 0)
+
+
+def residual_slices(n_act: int) -> dict[str, slice]:
+    """Slices of the residual fields for an action of ``n_act`` entries."""
+    start = OBS_FIXED_SIZE + n_act
+    return {"base_action": slice(start, start + n_act), "plan_phase": slice(start + n_act, start + n_act + 1)}
+
+
+def obs_bounds(n_act: int, residual: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """float32 (low, high) of the observation for an action of ``n_act`` entries."""
-    sizes = [n_act if f.size < 0 else f.size for f in OBS_FIELDS]
-    low = np.concatenate([np.full(n, f.low) for n, f in zip(sizes, OBS_FIELDS)]).astype(np.float32)
-    high = np.concatenate([np.full(n, f.high) for n, f in zip(sizes, OBS_FIELDS)]).astype(np.float32)
+    fields = OBS_FIELDS + (RESIDUAL_FIELDS if residual else ())
+    sizes = [n_act if f.size < 0 else f.size for f in fields]
+    low = np.concatenate([np.full(n, f.low) for n, f in zip(sizes, fields)]).astype(np.float32)
+    high = np.concatenate([np.full(n, f.high) for n, f in zip(sizes, fields)]).astype(np.float32)
     return low, high
 
 

@@ -22,6 +22,7 @@ from .exceptions import InvalidInput
 __all__ = [
     "EnvParams",
     "ACTION_MODES",
+    "RESIDUAL_BASES",
     "SUCCESS_CRITERIA",
     "PARAM_NAMES",
     "PAYLOAD_MASS_LIMITS",
@@ -30,6 +31,8 @@ __all__ = [
 ]
 
 ACTION_MODES = ("master", "object", "projected", "free")
+# residual bases and the action modes each supports (the scripted planners' modes)
+RESIDUAL_BASES = {"cartesian": ("object", "master"), "joint": ("master", "projected")}
 SUCCESS_CRITERIA = ("rest", "pass_through")
 PHYSICS_TIMESTEP = 0.001  # [s], the scene's <option timestep> (a test holds the two together)
 # The payloads the model supports [kg], and the largest centre-of-mass offset per axis [m]. Beyond
@@ -86,6 +89,11 @@ class EnvParams:
     object_friction_range: tuple[float, float] | None = _p(
         None, "bar's sliding friction U(low, high) per episode; None: the model's"
     )
+    residual_base: str | None = _p(
+        None, 'None, or the scripted quintic carry the action corrects: "cartesian" or "joint" (dualarm_env.residual)'
+    )
+    residual_scale: float = _p(0.2, "the agent's action spans base +- residual_scale (action units), in (0, 1]")
+    residual_duration_scale: float = _p(1.0, "the base plan's duration, times the planner's default, in (0, 4]")
     max_episode_steps: int | None = _p(
         None,
         "horizon of the elapsed-time observation [steps]; None: the TimeLimit's under gymnasium.make, else 250",
@@ -206,6 +214,20 @@ def _validate(p: EnvParams) -> None:
         or (isinstance(fr, tuple) and len(fr) == 2 and all(_finite_number(v) for v in fr) and 0 < fr[0] <= fr[1] <= 5),
         "object_friction_range",
         "None or (low, high) with 0 < low <= high <= 5",
+    )
+    need(
+        p.residual_base is None or p.residual_base in RESIDUAL_BASES,
+        "residual_base",
+        f"None or one of {tuple(RESIDUAL_BASES)}",
+    )
+    if p.residual_base is not None:
+        modes = RESIDUAL_BASES[p.residual_base]
+        need(p.action_mode in modes, "action_mode", f"one of {modes} with residual_base={p.residual_base!r}")
+    need(_finite_number(p.residual_scale) and 0 < p.residual_scale <= 1, "residual_scale", "a number in (0, 1]")
+    need(
+        _finite_number(p.residual_duration_scale) and 0 < p.residual_duration_scale <= 4,
+        "residual_duration_scale",
+        "a number in (0, 4]",
     )
     lo, hi = PAYLOAD_MASS_LIMITS
     need(lo <= mr[0] and mr[1] <= hi, "object_mass_range", f"a range within the supported payloads [{lo}, {hi}] kg")

@@ -16,7 +16,9 @@ track their plan with feed-forward plus proportional feedback:
 Durations: the quintic's peak rate is ``1.875 D / T``; the duration is the shortest that keeps it
 at ``speed_fraction`` (default 0.5) of the env's speed limit for every joint (joint policy) or for
 the object's linear and angular speed (Cartesian policy), and at least ``min_duration`` (1 s);
-``duration=T`` [s] fixes it instead (the benchmark runs one planner at several durations). After
+``duration=T`` [s] fixes it instead (the benchmark runs one planner at several durations), and
+``duration_scale`` multiplies the speed-limited duration (the residual action parametrisation,
+:mod:`dualarm_env.residual`, runs a faster plan with 0.7). After
 the plan's end the policy holds its goal (zero feed-forward, the feedback settling the rest), so
 the bar comes to rest at the goal.
 """
@@ -40,7 +42,14 @@ class _ScriptedPolicy:
 
     supported_modes: tuple[str, ...] = ()
 
-    def __init__(self, env, speed_fraction: float = 0.5, min_duration: float = 1.0, duration: float | None = None):
+    def __init__(
+        self,
+        env,
+        speed_fraction: float = 0.5,
+        min_duration: float = 1.0,
+        duration: float | None = None,
+        duration_scale: float = 1.0,
+    ):
         u = _single_env(env)
         if getattr(u, "action_mode", None) not in self.supported_modes:
             raise InvalidInput(
@@ -53,7 +62,10 @@ class _ScriptedPolicy:
             raise InvalidInput(f"min_duration must be a finite number > 0 [s], got {min_duration!r}")
         if duration is not None and not (_finite(duration) and duration > 0):
             raise InvalidInput(f"duration must be None or a finite number > 0 [s], got {duration!r}")
+        if not (_finite(duration_scale) and 0 < duration_scale <= 4):
+            raise InvalidInput(f"duration_scale must be a number in (0, 4], got {duration_scale!r}")
         self.duration = None if duration is None else float(duration)
+        self.duration_scale = float(duration_scale)
         self.action_mode = u.action_mode
         self.dt = float(u.dt)
         self.max_episode_steps = int(u.max_episode_steps)
@@ -66,11 +78,18 @@ class _ScriptedPolicy:
         self.observation_space = u.observation_space
         self._plans: list = []
 
-    def _plan(self, obs: np.ndarray):
+    def plan(self, obs: np.ndarray):
+        """The plan for an episode starting at observation ``obs`` (a dict; ``plan["T"]`` is its
+        duration [s] where the policy has one)."""
         raise NotImplementedError  # the subclasses plan
 
-    def _act(self, obs: np.ndarray, plan) -> np.ndarray:
+    def act(self, obs: np.ndarray, plan, t: float) -> np.ndarray:
+        """The (unclipped) action at ``t`` [s] after the plan's start, observing ``obs``."""
         raise NotImplementedError
+
+    def _duration(self, default: float) -> float:
+        """``duration`` if given, else ``duration_scale`` times the speed-limited ``default``."""
+        return self.duration or self.duration_scale * default
 
     def _time(self, obs: np.ndarray) -> float:
         return float(round(obs[OBS_ELAPSED] * self.max_episode_steps)) * self.dt
@@ -92,9 +111,11 @@ class _ScriptedPolicy:
             self._plans = [None] * len(obs)
         actions = np.empty((len(obs),) + self.action_space.shape, dtype=np.float32)
         for i, o in enumerate(obs):
+            t = self._time(o)
             if self._plans[i] is None or starts[i] or o[OBS_ELAPSED] == 0:
-                self._plans[i] = self._plan(o)
-            actions[i] = np.clip(self._act(o, self._plans[i]), -1.0, 1.0)
+                self._plans[i] = (t, self.plan(o))
+            t0, plan = self._plans[i]
+            actions[i] = np.clip(self.act(o, plan, t - t0), -1.0, 1.0)
         return (actions[0] if single else actions), state
 
     def reset(self) -> None:
@@ -113,8 +134,9 @@ class QuinticJointPolicy(_ScriptedPolicy):
         min_duration: float = 1.0,
         joint_gain: float = 5.0,
         duration: float | None = None,
+        duration_scale: float = 1.0,
     ):
-        super().__init__(env, speed_fraction, min_duration, duration)
+        super().__init__(env, speed_fraction, min_duration, duration, duration_scale)
         self.joint_gain = _gain("joint_gain", joint_gain)
         self._obj_T_hand = {s: M.object_T_hand(s) for s in ("left", "right")}
 
@@ -122,17 +144,17 @@ class QuinticJointPolicy(_ScriptedPolicy):
         target = np.linalg.inv(arm.world_T_base) @ world_T_goal @ self._obj_T_hand[arm.name]
         return K.ik(arm, target, q_now, restarts=0, max_iter=200).q  # best effort if unreachable
 
-    def _plan(self, obs):
+    def plan(self, obs):
         T_goal = _pose(obs[OBS["goal_pos"]], obs[OBS["goal_quat"]])
         arms = [K.LEFT_ARM] + ([K.RIGHT_ARM] if self.action_mode == "projected" else [])
         q0 = np.concatenate([obs[OBS["q_" + a.name]] for a in arms])
         qf = np.concatenate([self._goal_q(a, obs[OBS["q_" + a.name]], T_goal) for a in arms])
         vmax = self.speed_fraction * self.max_joint_speed
-        T = self.duration or max(self.min_duration, 1.875 * float(np.max(np.abs(qf - q0))) / vmax)
-        return dict(t0=self._time(obs), T=T, q0=q0, qf=qf)
+        T = self._duration(max(self.min_duration, 1.875 * float(np.max(np.abs(qf - q0))) / vmax))
+        return dict(T=T, q0=q0, qf=qf)
 
-    def _act(self, obs, plan):
-        t = min(max(self._time(obs) - plan["t0"], 0.0), plan["T"])
+    def act(self, obs, plan, t):
+        t = min(max(t, 0.0), plan["T"])
         # jtraj's quintic with zero boundary rates is q0 + s(t) (qf - q0) with the quintic scaling s
         s, sd, _ = quintic_time_scaling(plan["T"], t)
         dq = plan["qf"] - plan["q0"]
@@ -155,34 +177,37 @@ class QuinticCartesianPolicy(_ScriptedPolicy):
         min_duration: float = 1.0,
         pose_gain: float = 5.0,
         duration: float | None = None,
+        duration_scale: float = 1.0,
     ):
-        super().__init__(env, speed_fraction, min_duration, duration)
+        super().__init__(env, speed_fraction, min_duration, duration, duration_scale)
         self.pose_gain = _gain("pose_gain", pose_gain)
         self._l_T_obj = np.linalg.inv(M.object_T_hand("left"))
 
-    def _plan(self, obs):
+    def plan(self, obs):
         p0, q0 = obs[OBS["object_pos"]].copy(), _unit(obs[OBS["object_quat"]])
         p1, q1 = obs[OBS["goal_pos"]].copy(), _unit(obs[OBS["goal_quat"]])
         interp = PoseInterpolator(p0, q0, p1, q1)
         dist = float(np.linalg.norm(p1 - p0))
         angle = float(np.linalg.norm(interp.omega_total))
-        T = self.duration or max(
-            self.min_duration,
-            1.875 * dist / (self.speed_fraction * self.max_object_speed),
-            1.875 * angle / (self.speed_fraction * self.max_object_angular_speed),
+        T = self._duration(
+            max(
+                self.min_duration,
+                1.875 * dist / (self.speed_fraction * self.max_object_speed),
+                1.875 * angle / (self.speed_fraction * self.max_object_angular_speed),
+            )
         )
-        return dict(t0=self._time(obs), T=T, interp=interp)
+        return dict(T=T, interp=interp)
 
-    def _object_twist(self, obs, plan) -> np.ndarray:
-        t = min(max(self._time(obs) - plan["t0"], 0.0), plan["T"])
+    def _object_twist(self, obs, plan, t) -> np.ndarray:
+        t = min(max(t, 0.0), plan["T"])
         s, sd, sdd = quintic_time_scaling(plan["T"], t)
         ref = plan["interp"](s, sd, sdd)
         p, q = obs[OBS["object_pos"]], _unit(obs[OBS["object_quat"]])
         rot_err = quat_log(quat_mul(ref.quat, quat_conj(q)))  # world-frame rotation vector
         return np.concatenate([ref.lin_vel + self.pose_gain * (ref.pos - p), ref.ang_vel + self.pose_gain * rot_err])
 
-    def _act(self, obs, plan):
-        V = self._object_twist(obs, plan)
+    def act(self, obs, plan, t):
+        V = self._object_twist(obs, plan, t)
         if self.action_mode == "object":
             return np.concatenate([V[:3] / self.max_object_speed, V[3:] / self.max_object_angular_speed])
         # master mode: the master joint rates whose hand twist carries the object with V
@@ -203,10 +228,10 @@ class RandomPolicy(_ScriptedPolicy):
         super().__init__(env)
         self._rng = np.random.default_rng(seed)
 
-    def _plan(self, obs):
+    def plan(self, obs):
         return None
 
-    def _act(self, obs, plan):
+    def act(self, obs, plan, t):
         return self._rng.uniform(-1.0, 1.0, self.action_space.shape)
 
 
