@@ -64,14 +64,20 @@ Per-episode record (``episodes.csv``; an empty field means "undefined", never Na
 | final_pos_error | [m] object to goal distance after the last step |
 | final_rot_error | [deg] object to goal rotation angle after the last step |
 | grasp_broken | a hand's grasp broke (force/torque above the env's limits) |
+| collided | some step had a self-collision: ``info["collision_count"] > 0`` |
+| collision_steps | steps with ``info["collision_count"] > 0`` |
+| max_collision_depth | [m] max over the steps of ``info["collision_depth"]`` (the deepest penetration; 0 without contact) |
 | peak_internal_force | [N] max of abs(info["internal_force"]) over the steps (a grasp break: the force that broke it) |
 | mean_internal_force | [N] mean of abs(info["internal_force"]) over the steps |
-| rms_joint_jerk | [rad/s^3] ``metrics.rms_joint_jerk`` of ``obs[OBS["q"]]`` (both arms); empty below 4 samples |
+| rms_joint_jerk | [rad/s^3] ``metrics.rms_joint_jerk`` of q, the simulated joint angles of both arms (``data.qpos[:12]`` after reset and every step, not the observation, which the sim-to-real knobs make noisy or late); empty below 4 samples |
+| jerk_ratio | ``metrics.jerk_ratio`` of the same q: rms_joint_jerk over that of the rest-to-rest quintic from q[0] to q[-1] sampled at the same steps (``metrics.sampled_quintic``; the same stencil, so a sampled quintic gives 1 exactly; its limit is sqrt(720 mean(dq^2)) / D^3 over the episode's D = steps dt); about (D / T')^(5/2) for a quintic of duration T' then a hold; below 1 when the episode ends (success) before the arms have come to rest, cutting off the deceleration where a quintic's jerk is largest; empty below 4 samples or if q[-1] == q[0] |
+| peak_joint_acceleration | [rad/s^2] ``metrics.peak_joint_acceleration`` of qd, the simulated joint velocities (``data.qvel[:12]``, both arms): max over steps k and joints j of abs(qd[k+1, j] - qd[k, j]) / dt |
+| first_step_acceleration | [rad/s^2] ``metrics.first_step_acceleration``: max over joints of abs(qd[1] - qd[0]) / dt (reset to first step) |
 | object_ldlj | ``metrics.log_dimensionless_jerk`` of the object's path ``obs[OBS["object_pos"]]``; empty if still |
 | action_change | :func:`dualarm_env.metrics.mean_squared_action_change` of the actions; empty for one step |
 | path_length | [m] length of the object's sampled position path |
 | path_ratio | path_length / straight-line distance from the start to the goal position |
-| joint_energy | [rad^2/s] sum over steps of abs(qd)^2 dt, qd = ``obs[OBS["qd"]]`` (both arms) |
+| joint_energy | [rad^2/s] sum over steps of abs(qd)^2 dt, the same qd |
 | return | sum of the rewards |
 
 ``OBS`` is :data:`dualarm_env.layout.OBS`, the observation's named slices; the sampled paths
@@ -84,11 +90,14 @@ ignores in a clone; ``--out results/benchmark`` from a clone's root refreshes th
 
 * ``summary.md`` (also printed): a header line (date, git commit, machine, episodes, task, seeds,
   payload) and a table per policy: success count, success rate with its 95% Wilson interval
-  (:func:`wilson_interval`), grasp-break count, and mean +- std (sample std, ddof 1) of every
-  continuous metric over all episodes where it is defined -- time to success over the successful
-  ones; ``(n=K)`` marks a metric defined in K episodes when K differs from the episode count;
-* ``summary.csv`` (the same numbers, full precision: ``<metric>_mean``, ``_std``, ``_n``),
-  ``episodes.csv``;
+  (:func:`wilson_interval`), grasp-break count, collision count (episodes with ``collided``), and
+  mean +- std (sample std, ddof 1) of every continuous metric over all episodes where it is
+  defined -- time to success over the successful ones -- except the jerk ratio, skewed (a hold or
+  a near-zero displacement inflates it), shown as median [90th percentile] (numpy's linear
+  interpolation) over the episodes where it is defined; ``(n=K)`` marks a metric defined in K
+  episodes when K differs from the episode count;
+* ``summary.csv`` (the same numbers, full precision: ``<metric>_mean``, ``_std``, ``_n``;
+  ``jerk_ratio_median``, ``_p90``, ``_n``), ``episodes.csv``;
 * while the episodes run, ``episodes.partial.csv``: every episode finished so far, rewritten
   (atomically) after each finished chunk and removed once ``episodes.csv`` is written. A run
   that stops early (an error, Ctrl-C: exit code 130) leaves it, and says on stderr how many
@@ -102,6 +111,20 @@ ignores in a clone; ``--out results/benchmark`` from a clone's root refreshes th
   differences of those velocities), and the object's
   displacement from its start, velocity and acceleration (finite differences of its position),
   xyz and norm -- drawn like the paper's Figures 5-7 and 9-11.
+
+``--frontier``, with the benchmark above: the time-jerk trade-off. The scripted planners
+``cartesian`` and ``joint`` run with a fixed plan duration T (``duration=T`` [s], the policy names
+``cartesian@<T>s``, ``joint@<T>s``, which ``--policies`` also accepts) for every T of
+``--frontier-durations`` (default 0.6,0.8,1.0,1.25,1.5,2.0,2.5 s), on the main run's seeds and
+payload. Output: ``frontier_episodes.csv`` (the episode columns, plus planner and duration),
+``frontier.csv`` and ``time_jerk.md`` (per planner and duration: episodes n, successes, and the
+medians over the successful episodes of time_to_success [s], rms_joint_jerk [rad/s^3] and
+jerk_ratio; ``time_jerk.md`` also gives them for the main run's policies) and, unless
+``--no-plots``, ``time_jerk.png``: left, each main-run policy's successful episodes (time to
+success against RMS joint jerk, log scale) with its median marked, and each planner's frontier,
+the line through its (median time, median RMS jerk) points labelled with the durations; right, the
+same with the jerk ratio, reference lines at 1 (the quintic) and 1.5. A policy below a planner's
+line is smoother than that planner at the same speed.
 
 ``--ablation``, instead of the benchmark above: every policy with the closed-chain projection on
 (``projected`` mode: 12-D both-arm joint rates projected onto the constraint) and off (``free``
@@ -170,14 +193,18 @@ from .benchmark_episodes import (
 )
 from .benchmark_report import (
     EPISODE_FIELDS,
+    FRONTIER_FIELDS,
     METRICS,
     git_commit,
     machine,
     markdown_table,
     plot_curves,
     plot_metrics,
+    plot_time_jerk,
     summarize,
     summary_fields,
+    time_jerk_row,
+    time_jerk_table,
     wilson_interval,
     write_csv,
 )
@@ -209,6 +236,8 @@ __all__ = [
 SEED_BASE = 1_000_000
 DEFAULT_OUT = Path("out") / "benchmark"  # relative to the working directory (git ignores /out/ in a clone)
 PROG = "dualarm-benchmark"
+FRONTIER_DURATIONS = "0.6,0.8,1.0,1.25,1.5,2.0,2.5"  # [s]
+FRONTIER_PLANNERS = ("cartesian", "joint")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -263,7 +292,17 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "--workers", type=int, default=None, help="worker processes (default: os.cpu_count(); 1 = in-process)"
     )
-    ap.add_argument("--no-plots", action="store_true", help="skip metrics.png and curves_*.png")
+    ap.add_argument(
+        "--frontier",
+        action="store_true",
+        help="also run the cartesian and joint planners at fixed durations: time_jerk.png/.md, frontier.csv",
+    )
+    ap.add_argument(
+        "--frontier-durations",
+        default=FRONTIER_DURATIONS,
+        help=f"comma-separated plan durations [s] for --frontier (default: {FRONTIER_DURATIONS})",
+    )
+    ap.add_argument("--no-plots", action="store_true", help="skip metrics.png, curves_*.png and time_jerk.png")
     return ap
 
 
@@ -286,7 +325,23 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         raise BenchmarkError("--mass/--com-offset cannot be combined with --payload-sweep (it sets the payloads)")
     if opts.ablation and opts.action_mode:
         raise BenchmarkError("--action-mode cannot be combined with --ablation (it runs projected and free)")
+    if opts.frontier and (opts.ablation or opts.payload_sweep):
+        raise BenchmarkError("--frontier goes with the main run, not with --ablation or --payload-sweep")
+    opts.frontier_durations = _durations(opts.frontier_durations)
     return opts
+
+
+def _durations(text: str) -> list[float]:
+    """``--frontier-durations``: distinct finite numbers > 0 [s], in the given order."""
+    try:
+        values = [float(x) for x in text.split(",")]
+    except ValueError:
+        values = []
+    if not values or not all(math.isfinite(v) and v > 0 for v in values) or len(set(values)) != len(values):
+        raise BenchmarkError(
+            f"--frontier-durations={text!r} is invalid: expected distinct comma-separated numbers > 0 [s]"
+        )
+    return values
 
 
 def _fixed_payload(opts) -> dict | None:
@@ -375,7 +430,7 @@ def main(argv: list[str] | None = None) -> dict:
     """Run the benchmark from command-line arguments; return a dict (see the module docstring).
 
     Keys: ``out`` (folder), ``files`` (written paths), ``summary`` (per-policy rows, also
-    ``summary.csv``), ``episodes`` (records), ``ablation`` / ``payload`` (rows or None),
+    ``summary.csv``), ``episodes`` (records), ``ablation`` / ``payload`` / ``frontier`` (rows or None),
     ``notes`` (printed notes), ``wall_time_s``. Raises :class:`BenchmarkError` for bad input.
     """
     t0 = time.time()
@@ -398,6 +453,7 @@ def main(argv: list[str] | None = None) -> dict:
             notes.append("warning: " + com_warning)
     for n in notes:
         print(n, flush=True)
+    frontier_specs = _frontier_specs(opts, base_kwargs) if opts.frontier else []
     out = ensure_writable(opts.out, "--out")  # before any episode: a bad folder fails now
     _check_outputs(out, _output_names(opts, specs))
     result: dict[str, Any] = {
@@ -407,6 +463,7 @@ def main(argv: list[str] | None = None) -> dict:
         "episodes": None,
         "ablation": None,
         "payload": None,
+        "frontier": None,
         "notes": notes,
     }
     if opts.ablation:
@@ -415,6 +472,8 @@ def main(argv: list[str] | None = None) -> dict:
         _run_payload_sweep(specs, seeds, opts, out, result)
     if not (opts.ablation or opts.payload_sweep):
         _run_benchmark(specs, seeds, opts, out, result, com_warning, t0)
+    if opts.frontier:
+        _run_frontier(frontier_specs, seeds, opts, out, result)
     result["wall_time_s"] = time.time() - t0
     print(f"Wrote {', '.join(str(p) for p in result['files'])} ({result['wall_time_s']:.1f} s)", flush=True)
     return result
@@ -449,6 +508,9 @@ def _output_names(opts, specs: list[dict]) -> list[str]:
         names += ["summary.md", "summary.csv", "episodes.csv", "episodes.partial.csv"]
         if not opts.no_plots:
             names += ["metrics.png"] + [f"curves_{_safe_name(s['name'])}.png" for s in specs]
+        if opts.frontier:
+            names += ["frontier.csv", "frontier_episodes.csv", "frontier_episodes.partial.csv", "time_jerk.md"]
+            names += [] if opts.no_plots else ["time_jerk.png"]
     return names
 
 
@@ -498,6 +560,51 @@ def _run_kept(
     path = write_csv(out / f"{stem}.csv", records, fields)
     partial.unlink(missing_ok=True)
     return records, traces, path
+
+
+# ---------------------------------------------------------------------------------------------
+# Frontier: the scripted planners at fixed durations
+# ---------------------------------------------------------------------------------------------
+def _frontier_specs(opts, base_kwargs: dict) -> list[dict]:
+    """``<planner>@<T>s`` for every planner and duration, labelled with both (checked before running)."""
+    names = [f"{p}@{d:g}s" for p in FRONTIER_PLANNERS for d in opts.frontier_durations]
+    specs = resolve_policies(names, opts, base_kwargs)
+    for s in specs:
+        s["labels"] = {"planner": s["scripted"], "duration": s["duration"]}
+    return specs
+
+
+def _run_frontier(specs: list[dict], seeds: list[int], opts, out: Path, result: dict) -> None:
+    """The planners at every duration on the main run's seeds: frontier*.csv, time_jerk.md/.png."""
+    for s in specs:
+        s["payload"] = _fixed_payload(opts)
+    fields = ("policy", "planner", "duration", *EPISODE_FIELDS[1:])
+    records, _, episodes_csv = _run_kept(specs, seeds, opts.workers, out, "frontier_episodes", fields, desc="frontier")
+    rows = [time_jerk_row([r for r in records if r["policy"] == s["name"]], **s["labels"]) for s in specs]
+    main_records = result["episodes"] or []
+    policies = list(dict.fromkeys(r["policy"] for r in main_records))
+    main_rows = [time_jerk_row([r for r in main_records if r["policy"] == p], planner=p) for p in policies]
+    text = "\n".join(
+        [
+            _header(
+                opts,
+                seeds,
+                "; time-jerk frontier: the planners at fixed plan durations, medians over the "
+                "successful episodes (rows without a duration: the main run's policies)",
+            ),
+            "",
+            time_jerk_table(rows + main_rows),
+            "",
+        ]
+    )
+    print(text)
+    files = [episodes_csv, write_csv(out / "frontier.csv", rows, FRONTIER_FIELDS)]
+    files.append(atomic_write_text(out / "time_jerk.md", text))
+    if not opts.no_plots:
+        files.append(plot_time_jerk(main_records, rows, out / "time_jerk.png"))
+    result["files"] += files
+    result["frontier"] = rows
+    result["frontier_episodes"] = records
 
 
 # ---------------------------------------------------------------------------------------------

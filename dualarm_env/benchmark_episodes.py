@@ -25,7 +25,14 @@ from . import learned
 from .config import load_env_config
 from .exceptions import DualArmError, InvalidInput
 from .layout import OBS
-from .metrics import log_dimensionless_jerk, mean_squared_action_change, rms_joint_jerk
+from .metrics import (
+    first_step_acceleration,
+    jerk_ratio,
+    log_dimensionless_jerk,
+    mean_squared_action_change,
+    peak_joint_acceleration,
+    rms_joint_jerk,
+)
 from .params import PARAM_NAMES, EnvParams
 from .policies import QuinticCartesianPolicy, QuinticJointPolicy, RandomPolicy
 
@@ -74,7 +81,11 @@ _CACHE: dict[str, tuple[gym.Env, Any]] = {}  # per process: policy key -> (env, 
 
 
 def _build(spec: dict):
-    """(env, policy) for a policy spec; policy None for ``random`` (one RandomPolicy per episode)."""
+    """(env, policy) for a policy spec; policy None for ``random`` (one RandomPolicy per episode).
+
+    A scripted spec with a ``duration`` [s] (not None) builds ``cls(env, duration=duration)``: a
+    quintic planner with that fixed plan duration.
+    """
     env = make_env(spec["env_kwargs"], spec["time_limit"])
     if spec["kind"] == "learned":
         os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -85,12 +96,13 @@ def _build(spec: dict):
     cls = SCRIPTED[spec["scripted"]][0]
     if cls is RandomPolicy:
         return env, None
+    kw = {} if spec.get("duration") is None else {"duration": float(spec["duration"])}
     if spec["plan_mode"] != spec["env_kwargs"]["action_mode"]:  # the ablation's joint plan in free mode
         plan_env = make_env({**spec["env_kwargs"], "action_mode": spec["plan_mode"]}, spec["time_limit"])
-        policy = cls(plan_env)
+        policy = cls(plan_env, **kw)
         plan_env.close()
         return env, policy
-    return env, cls(env)
+    return env, cls(env, **kw)
 
 
 def payload_options(payload: dict | None, seed: int, env_kwargs: dict) -> dict | None:
@@ -108,6 +120,33 @@ def payload_options(payload: dict | None, seed: int, env_kwargs: dict) -> dict |
     return dict(object_mass=float(mass), com_offset=np.asarray(com, dtype=float))
 
 
+def _defined(fn, *args) -> float | None:
+    """``fn(*args)`` as a float; None where it is undefined (InvalidInput) or not finite."""
+    try:
+        v = float(fn(*args))
+    except InvalidInput:  # too few samples, a path that does not move, q back where it started
+        return None
+    return v if math.isfinite(v) else None
+
+
+def _smoothness(q: np.ndarray, qd: np.ndarray, p: np.ndarray, actions: np.ndarray, dt: float) -> dict:
+    """The record's :mod:`dualarm_env.metrics` entries (joints q [rad], qd [rad/s], object path p [m])."""
+    return dict(
+        rms_joint_jerk=_defined(rms_joint_jerk, q, dt),
+        jerk_ratio=_defined(jerk_ratio, q, dt),
+        peak_joint_acceleration=_defined(peak_joint_acceleration, qd, dt),
+        first_step_acceleration=_defined(first_step_acceleration, qd, dt),
+        object_ldlj=_defined(log_dimensionless_jerk, p, dt),
+        action_change=_defined(mean_squared_action_change, actions),
+    )
+
+
+def _joint_state(env) -> np.ndarray:
+    """Both arms' simulated joint angles [rad] and velocities [rad/s] (24,): the motion itself,
+    not the observation (which may be noisy or delayed with the env's sim-to-real knobs on)."""
+    return np.concatenate([env.data.qpos[:12], env.data.qvel[:12]])
+
+
 def run_episode(env: gym.Env, policy, seed: int, options: dict | None = None, keep_trace: bool = False):
     """Run one episode; return (record without "policy", trace or None).
 
@@ -120,8 +159,9 @@ def run_episode(env: gym.Env, policy, seed: int, options: dict | None = None, ke
         policy = RandomPolicy(env, seed=seed)
     obs, _ = env.reset(seed=int(seed), options=options)
     dt = float(env.unwrapped.dt)  # type: ignore[attr-defined]
-    obs_list = [obs]
-    actions, forces = [], []
+    u = env.unwrapped
+    obs_list, states = [obs], [_joint_state(u)]
+    actions, forces, collisions, depths = [], [], [], []
     info: dict[str, Any] = {}
     total, t_success, start = 0.0, None, True
     while True:
@@ -130,25 +170,22 @@ def run_episode(env: gym.Env, policy, seed: int, options: dict | None = None, ke
         action = np.asarray(action, dtype=np.float32).reshape(env.action_space.shape)
         obs, reward, terminated, truncated, info = env.step(action)
         obs_list.append(obs)
+        states.append(_joint_state(u))
         actions.append(action)
         forces.append(abs(float(info["internal_force"])))
+        collisions.append(int(info["collision_count"]))
+        depths.append(float(info["collision_depth"]))
         total += float(reward)
         if info["is_success"] and t_success is None:
             t_success = len(actions) * dt
         if terminated or truncated:
             break
     hist = np.asarray(obs_list, dtype=float)
-    q, qd, p = hist[:, OBS["q"]], hist[:, OBS["qd"]], hist[:, OBS["object_pos"]]
+    joints = np.asarray(states)
+    q, qd, p = joints[:, :12], joints[:, 12:], hist[:, OBS["object_pos"]]
     goal = hist[0, OBS["goal_pos"]]
     path = float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1)))
     straight = float(np.linalg.norm(goal - p[0]))
-
-    def defined(fn, *a):
-        try:
-            v = float(fn(*a))
-        except InvalidInput:  # too few samples, or a path that does not move
-            return None
-        return v if math.isfinite(v) else None
 
     rec = dict(
         seed=int(seed),
@@ -160,12 +197,13 @@ def run_episode(env: gym.Env, policy, seed: int, options: dict | None = None, ke
         grasp_broken=bool(info["grasp_broken"]),
         peak_internal_force=max(forces),
         mean_internal_force=float(np.mean(forces)),
-        rms_joint_jerk=defined(rms_joint_jerk, q, dt),
-        object_ldlj=defined(log_dimensionless_jerk, p, dt),
-        action_change=defined(mean_squared_action_change, np.asarray(actions)),
+        **_smoothness(q, qd, p, np.asarray(actions), dt),
         path_length=path,
         path_ratio=path / straight if straight > 0 else None,
         joint_energy=float(np.sum(qd[1:] ** 2) * dt),
+        collided=any(n > 0 for n in collisions),
+        collision_steps=sum(n > 0 for n in collisions),
+        max_collision_depth=max(depths),
         physics_error=info.get("physics_error"),
         **{"return": total},
     )
@@ -386,6 +424,39 @@ def _learned_spec(name: str, path: Path, opts: argparse.Namespace, base_kwargs: 
     }
 
 
+#: A scripted planner with a fixed plan duration [s]: ``cartesian@1.5s``, ``joint@0.8s``.
+_TIMED = re.compile(r"(joint|cartesian)@(\d+(?:\.\d*)?|\.\d+)s")
+
+
+def _scripted_spec(
+    name: str, base: str, duration: float | None, opts: argparse.Namespace, base_kwargs: dict, defaults: dict
+) -> dict:
+    """Spec of the scripted policy ``base`` (a SCRIPTED name), its plan fixed to ``duration`` [s] if given."""
+    cls, mode = SCRIPTED[base]
+    mode = opts.action_mode or mode
+    if mode not in cls.supported_modes:
+        raise BenchmarkError(
+            f"policy {name!r} ({cls.__name__}) does not support --action-mode {mode!r}; "
+            f"supported: {', '.join(cls.supported_modes)}"
+        )
+    if duration is not None and not (math.isfinite(duration) and duration > 0):
+        raise BenchmarkError(f"policy {name!r}: the plan duration must be a finite number > 0 [s]")
+    return dict(
+        name=name,
+        kind="scripted",
+        scripted=base,
+        duration=duration,
+        env_kwargs={**base_kwargs, "action_mode": mode},
+        time_limit=int(defaults["max_episode_steps"]),
+        plan_mode=mode,
+        train_ranges=dict(
+            object_mass_range=tuple(defaults["object_mass_range"]),
+            com_offset_range=float(defaults["com_offset_range"]),
+        ),
+        n_act=6 if mode in ("master", "object") else 12,
+    )
+
+
 def resolve_policies(names: list[str], opts: argparse.Namespace, base_kwargs: dict) -> list[dict]:
     """Policy specs (picklable dicts) for the requested names; BenchmarkError on any bad one."""
     shipped = learned.shipped_policies()
@@ -395,28 +466,10 @@ def resolve_policies(names: list[str], opts: argparse.Namespace, base_kwargs: di
         name = raw.strip()
         if not name:
             raise BenchmarkError(f"--policies has an empty name: {','.join(names)!r}")
-        if name in SCRIPTED:
-            cls, mode = SCRIPTED[name]
-            mode = opts.action_mode or mode
-            if mode not in cls.supported_modes:
-                raise BenchmarkError(
-                    f"policy {name!r} ({cls.__name__}) does not support --action-mode {mode!r}; "
-                    f"supported: {', '.join(cls.supported_modes)}"
-                )
-            env_kwargs = {**base_kwargs, "action_mode": mode}
-            spec = dict(
-                name=name,
-                kind="scripted",
-                scripted=name,
-                env_kwargs=env_kwargs,
-                time_limit=int(defaults["max_episode_steps"]),
-                plan_mode=mode,
-                train_ranges=dict(
-                    object_mass_range=tuple(defaults["object_mass_range"]),
-                    com_offset_range=float(defaults["com_offset_range"]),
-                ),
-                n_act=6 if mode in ("master", "object") else 12,
-            )
+        timed = _TIMED.fullmatch(name)
+        if name in SCRIPTED or timed:
+            base, duration = (timed.group(1), float(timed.group(2))) if timed else (name, None)
+            spec = _scripted_spec(name, base, duration, opts, base_kwargs, defaults)
         elif name in shipped:
             spec = _learned_spec(name, shipped[name], opts, base_kwargs)
         elif _looks_like_path(name):
@@ -432,6 +485,7 @@ def resolve_policies(names: list[str], opts: argparse.Namespace, base_kwargs: di
             valid = list(SCRIPTED) + list(shipped)
             raise BenchmarkError(
                 f"unknown policy {name!r}: valid names are {', '.join(valid)}, "
+                "a planner with a fixed duration (joint@<T>s, cartesian@<T>s, e.g. cartesian@1.5s), "
                 "or a path to an SB3 model .zip / run folder (dualarm-train or rl-baselines3-zoo)"
             )
         if spec["name"] in seen:

@@ -19,15 +19,20 @@ from .provenance import git_commit, machine
 
 __all__ = [
     "EPISODE_FIELDS",
+    "FRONTIER_FIELDS",
     "METRICS",
+    "QUANTILE_METRICS",
     "Z95",
     "git_commit",
     "machine",
     "markdown_table",
     "plot_curves",
     "plot_metrics",
+    "plot_time_jerk",
     "summarize",
     "summary_fields",
+    "time_jerk_row",
+    "time_jerk_table",
     "wilson_interval",
     "write_csv",
 ]
@@ -44,9 +49,15 @@ EPISODE_FIELDS = (
     "final_pos_error",
     "final_rot_error",
     "grasp_broken",
+    "collided",
+    "collision_steps",
+    "max_collision_depth",
     "peak_internal_force",
     "mean_internal_force",
     "rms_joint_jerk",
+    "jerk_ratio",
+    "peak_joint_acceleration",
+    "first_step_acceleration",
     "object_ldlj",
     "action_change",
     "path_length",
@@ -63,6 +74,8 @@ METRICS: tuple[tuple[str, str], ...] = (
     ("peak_internal_force", "peak internal force [N]"),
     ("mean_internal_force", "mean internal force [N]"),
     ("rms_joint_jerk", "RMS joint jerk [rad/s^3]"),
+    ("peak_joint_acceleration", "peak joint acc. [rad/s^2]"),
+    ("first_step_acceleration", "first-step joint acc. [rad/s^2]"),
     ("object_ldlj", "object LDLJ"),
     ("action_change", "action change"),
     ("path_length", "path length [m]"),
@@ -70,6 +83,8 @@ METRICS: tuple[tuple[str, str], ...] = (
     ("joint_energy", "joint energy [rad^2/s]"),
     ("return", "return"),
 )
+#: Skewed metrics summarised as median and 90th percentile: (key, Markdown header).
+QUANTILE_METRICS: tuple[tuple[str, str], ...] = (("jerk_ratio", "jerk ratio median [p90]"),)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -100,6 +115,14 @@ def _mean_std(values) -> tuple[float | None, float | None, int]:
     return float(v.mean()), (float(v.std(ddof=1)) if len(v) > 1 else None), len(v)
 
 
+def _median_p90(values) -> tuple[float | None, float | None, int]:
+    """(median, 90th percentile (numpy's linear interpolation), count) of the defined values."""
+    v = np.array([x for x in values if x is not None and math.isfinite(x)], dtype=float)
+    if len(v) == 0:
+        return None, None, 0
+    return float(np.median(v)), float(np.percentile(v, 90)), len(v)
+
+
 def summarize(records: list[dict], **extra) -> dict:
     """Summary row of one policy's (or condition's) episode records (see the module docstring)."""
     n = len(records)
@@ -113,10 +136,13 @@ def summarize(records: list[dict], **extra) -> dict:
         ci_low=lo,
         ci_high=hi,
         grasp_breaks=sum(bool(r["grasp_broken"]) for r in records),
+        collisions=sum(bool(r.get("collided")) for r in records),
     )
     for key, _ in METRICS:
         src = [r for r in records if r["success"]] if key == "time_to_success" else records
         row[f"{key}_mean"], row[f"{key}_std"], row[f"{key}_n"] = _mean_std(r[key] for r in src)
+    for key, _ in QUANTILE_METRICS:
+        row[f"{key}_median"], row[f"{key}_p90"], row[f"{key}_n"] = _median_p90(r.get(key) for r in records)
     return row
 
 
@@ -164,22 +190,84 @@ def _rate(row: dict) -> str:
     return f"{row['success_rate']:.4g} [{row['ci_low']:.4g}, {row['ci_high']:.4g}]"
 
 
-def markdown_table(rows: list[dict], lead: list[tuple[str, str]], metrics=METRICS) -> str:
-    """Markdown table: ``lead`` columns (key, header), success, CI, grasp breaks, metrics (mean ± std)."""
-    heads = [h for _, h in lead] + ["success", "success rate [95% CI]", "grasp breaks"] + [h for _, h in metrics]
+def _quantiles(row: dict, key: str, n_ref: int | None = None) -> str:
+    med, p90, n = row[f"{key}_median"], row[f"{key}_p90"], row[f"{key}_n"]
+    if med is None:
+        return "-"
+    return f"{_num(med)} [{_num(p90)}]" + (f" (n={n})" if n_ref is not None and n != n_ref else "")
+
+
+def markdown_table(rows: list[dict], lead: list[tuple[str, str]], metrics=METRICS, quantiles=QUANTILE_METRICS) -> str:
+    """Markdown table: ``lead`` columns (key, header), success, CI, grasp breaks, collisions,
+    ``metrics`` (mean ± std), ``quantiles`` (median [p90])."""
+    counts = ["success", "success rate [95% CI]", "grasp breaks", "collisions"]
+    heads = [h for _, h in lead] + counts + [h for _, h in metrics] + [h for _, h in quantiles]
     lines = ["| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
     for r in rows:
-        cells = [_cell(r[k]) for k, _ in lead] + [f"{r['successes']}/{r['episodes']}", _rate(r), str(r["grasp_breaks"])]
+        cells = [_cell(r[k]) for k, _ in lead] + [f"{r['successes']}/{r['episodes']}", _rate(r)]
+        cells += [str(r["grasp_breaks"]), str(r["collisions"])]
         cells += [_pm(r, k, r["episodes"]) for k, _ in metrics]
+        cells += [_quantiles(r, k, r["episodes"]) for k, _ in quantiles]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
-def summary_fields(lead: list[str], metrics=METRICS) -> list[str]:
-    out = lead + ["episodes", "successes", "success_rate", "ci_low", "ci_high", "grasp_breaks"]
+def summary_fields(lead: list[str], metrics=METRICS, quantiles=QUANTILE_METRICS) -> list[str]:
+    out = lead + ["episodes", "successes", "success_rate", "ci_low", "ci_high", "grasp_breaks", "collisions"]
     for k, _ in metrics:
         out += [f"{k}_mean", f"{k}_std", f"{k}_n"]
+    for k, _ in quantiles:
+        out += [f"{k}_median", f"{k}_p90", f"{k}_n"]
     return out
+
+
+#: frontier.csv columns: planner, plan duration [s], counts, medians over the successful episodes.
+FRONTIER_FIELDS = (
+    "planner",
+    "duration",
+    "episodes",
+    "successes",
+    "time_median",
+    "rms_jerk_median",
+    "jerk_ratio_median",
+)
+
+
+def time_jerk_row(records: list[dict], **lead) -> dict:
+    """``lead``, the episode and success counts, and the medians over the successful episodes of
+    time_to_success [s], rms_joint_jerk [rad/s^3] and jerk_ratio (None where none is defined)."""
+
+    def median(key: str) -> float | None:
+        v = [r[key] for r in records if r["success"] and r[key] is not None and math.isfinite(r[key])]
+        return float(np.median(v)) if v else None
+
+    return dict(
+        lead,
+        episodes=len(records),
+        successes=sum(bool(r["success"]) for r in records),
+        time_median=median("time_to_success"),
+        rms_jerk_median=median("rms_joint_jerk"),
+        jerk_ratio_median=median("jerk_ratio"),
+    )
+
+
+def time_jerk_table(rows: list[dict]) -> str:
+    """Markdown table of :func:`time_jerk_row` rows (``-``: no duration, or undefined)."""
+    heads = (
+        "planner / policy",
+        "duration [s]",
+        "episodes",
+        "successes",
+        "median time to success [s]",
+        "median RMS joint jerk [rad/s^3]",
+        "median jerk ratio",
+    )
+    lines = ["| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
+    for r in rows:
+        cells = [str(r["planner"]), "-" if r.get("duration") is None else f"{r['duration']:g}"]
+        cells += [str(r["episodes"]), str(r["successes"])] + [_num(r[k]) for k in FRONTIER_FIELDS[4:]]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 def _figure(**kw):
@@ -284,4 +372,57 @@ def plot_curves(name: str, tr: dict, path: Path) -> Path:
         ax.legend(ncol=4, fontsize=8)
     outcome = "success" if tr["success"] else ("grasp broken" if tr["grasp_broken"] else "no success")
     fig.suptitle(f"{name}: seed {tr['seed']}, {tr['steps']} steps ({tr['steps'] * dt:.2f} s), {outcome}", fontsize=12)
+    return _save(fig, path)
+
+
+def plot_time_jerk(records: list[dict], frontier: list[dict], path: Path) -> Path:
+    """Time to success against RMS joint jerk (left) and jerk ratio (right), log y.
+
+    ``records``: the main run's episodes; each policy's successful ones are a scatter, its median
+    (time, value) a large marker. ``frontier``: :func:`time_jerk_row` rows with ``planner`` and
+    ``duration``; each planner's (median time, median value) points over the durations form a line,
+    labelled with the durations [s]. Reference lines at jerk ratio 1 (the quintic) and 1.5.
+    """
+    fig = _figure(figsize=(14, 5.8))
+    panels = (
+        ("rms_joint_jerk", "rms_jerk_median", "RMS joint jerk [rad/s$^3$]"),
+        ("jerk_ratio", "jerk_ratio_median", "jerk ratio (RMS jerk / quintic's)"),
+    )
+    policies = list(dict.fromkeys(r["policy"] for r in records))
+    planners = list(dict.fromkeys(r["planner"] for r in frontier))
+    for k, (key, med_key, ylabel) in enumerate(panels):
+        ax = fig.add_subplot(1, 2, k + 1)
+        for i, name in enumerate(policies):
+            pts = [
+                (r["time_to_success"], r[key])
+                for r in records
+                if r["policy"] == name and r["success"] and r[key] is not None and r[key] > 0
+            ]
+            if not pts:
+                continue
+            t, y = np.array(pts, dtype=float).T
+            ax.scatter(t, y, s=14, alpha=0.45, color=f"C{i % 10}", label=f"{name} ({len(t)} successes)")
+            ax.scatter([np.median(t)], [np.median(y)], s=120, marker="D", color=f"C{i % 10}", edgecolor="k", zorder=5)
+        for j, planner in enumerate(planners):
+            rows = [r for r in frontier if r["planner"] == planner and r["time_median"] and r[med_key]]
+            rows.sort(key=lambda r: r["duration"])
+            if not rows:
+                continue
+            t = [r["time_median"] for r in rows]
+            y = [r[med_key] for r in rows]
+            ax.plot(t, y, "s--", color="k" if j == 0 else "0.45", lw=1.4, ms=5, label=f"{planner} frontier")
+            for r, tt, yy in zip(rows, t, y):
+                ax.annotate(f"{r['duration']:g} s", (tt, yy), textcoords="offset points", xytext=(4, 4), fontsize=7)
+        if key == "jerk_ratio":
+            ax.axhline(1.0, color="tab:red", lw=0.9, label="1: the quintic")
+            ax.axhline(1.5, color="tab:red", lw=0.9, ls=":", label="1.5")
+        ax.set_yscale("log")
+        ax.set_xlabel("time to success [s]")
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7)
+    fig.suptitle(
+        "Time-jerk trade-off: successful episodes (diamonds: medians); lines: planners at fixed durations",
+        fontsize=11,
+    )
     return _save(fig, path)

@@ -13,8 +13,13 @@ from dualarm_env.exceptions import InvalidInput
 
 __all__ = [
     "rms_joint_jerk",
+    "sampled_quintic",
     "log_dimensionless_jerk",
     "mean_squared_action_change",
+    "quintic_rms_jerk",
+    "jerk_ratio",
+    "peak_joint_acceleration",
+    "first_step_acceleration",
     "smoothness_report",
 ]
 
@@ -35,15 +40,34 @@ def _samples(name: str, x, min_len: int) -> np.ndarray:
     return a
 
 
-def _dt(dt) -> float:
+def _positive(name: str, x) -> float:
+    """A finite scalar > 0 [s] (not a bool, not an array); raise InvalidInput naming ``name`` otherwise."""
     try:
-        ok = not isinstance(dt, (bool, np.bool_)) and np.ndim(dt) == 0
-        value = float(dt) if ok else math.nan
+        ok = not isinstance(x, (bool, np.bool_)) and np.ndim(x) == 0
+        value = float(x) if ok else math.nan
     except (TypeError, ValueError):
         value = math.nan
     if not (math.isfinite(value) and value > 0):
-        raise InvalidInput(f"dt must be a finite scalar > 0 [s]; got {dt!r}")
+        raise InvalidInput(f"{name} must be a finite scalar > 0 [s]; got {x!r}")
     return value
+
+
+def _dt(dt) -> float:
+    return _positive("dt", dt)
+
+
+def _vector(name: str, x) -> np.ndarray:
+    """Finite float array of shape (n,), n >= 1; raise InvalidInput otherwise."""
+    try:
+        a = np.array(x, dtype=float)
+    except (TypeError, ValueError) as e:
+        raise InvalidInput(f"{name} must be numeric; got {x!r} ({e})") from None
+    if a.ndim != 1 or a.shape[0] < 1:
+        raise InvalidInput(f"{name} must have shape (n,) with n >= 1; got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        i = int(np.argwhere(~np.isfinite(a))[0, 0])
+        raise InvalidInput(f"{name} must be finite; got {float(a[i])} at index {i}")
+    return a
 
 
 def _jerk(x: np.ndarray, dt: float) -> np.ndarray:
@@ -117,6 +141,86 @@ def mean_squared_action_change(actions) -> float:
     """
     a = _samples("actions", actions, 2)
     return float(np.mean(np.sum(np.diff(a, axis=0) ** 2, axis=1)))
+
+
+def quintic_rms_jerk(dq, duration) -> float:
+    """RMS jerk [rad/s^3] of the rest-to-rest quintic ``q(t) = q0 + dq s(t / T)`` over ``[0, T]``.
+
+    ``s(u) = 10 u^3 - 15 u^4 + 6 u^5`` (zero velocity and acceleration at both ends); its jerk is
+    ``dq_i s'''(u) / T^3`` with ``s'''(u) = 60 - 360 u + 360 u^2`` and ``integral_0^1 s'''^2 du = 720``,
+    so joint i's RMS jerk over the duration is ``|dq_i| sqrt(720) / T^3`` and the RMS over the
+    joints (as in :func:`rms_joint_jerk`) is
+
+        sqrt(720 * mean_i(dq_i^2)) / T^3.
+
+    A closed form (no sampling), and the least RMS jerk of any rest-to-rest motion with that
+    displacement and duration: the quintic minimises the integral of the squared jerk.
+
+    Args:
+        dq: joint displacement q(T) - q(0) [rad], shape (n,), n >= 1.
+        duration: T [s], > 0.
+    """
+    dq, T = _vector("dq", dq), _positive("duration", duration)
+    return math.sqrt(720.0 * float(np.mean(dq**2))) / T**3
+
+
+def sampled_quintic(q0, qf, n: int) -> np.ndarray:
+    """``n`` samples, evenly spaced from t = 0 to the end, of the rest-to-rest quintic from ``q0``
+    to ``qf``: ``q0 + (qf - q0) s(k / (n - 1))``, ``s(u) = 10 u^3 - 15 u^4 + 6 u^5``; shape (n, d)."""
+    u = np.linspace(0.0, 1.0, int(n))[:, None]
+    return np.asarray(q0, dtype=float) + (np.asarray(qf, dtype=float) - q0) * (10 * u**3 - 15 * u**4 + 6 * u**5)
+
+
+def jerk_ratio(q, dt) -> float:
+    """RMS joint jerk over that of the quintic between the same end points in the same time [-].
+
+        jerk_ratio = rms_joint_jerk(q, dt) / rms_joint_jerk(Q, dt),
+        Q = sampled_quintic(q[0], q[-1], T)  (T samples every dt, the same as q's),
+
+    the rest-to-rest quintic (minimum-jerk) move between the first and last samples over the
+    same duration (T - 1) dt, measured by the same stencil at the same samples: a sampled quintic
+    gives exactly 1, and the stencil's own error (about -3.4 dt / duration against the closed
+    form :func:`quintic_rms_jerk`, -5 % for 1.5 s at 50 Hz) cancels instead of biasing every
+    ratio. A quintic of duration T' followed by a hold at rest until D = (T - 1) dt gives about
+    ``(D / T')^(5/2)`` (numerator: the quintic's RMS times sqrt(T' / D); denominator: (T' / D)^3
+    times it). Invariant to scaling q and to adding a constant; a hold, a detour or a jerky start
+    all raise it, whatever the displacement's size.
+
+    Args:
+        q: joint positions [rad], shape (T, n), T >= 4, sampled every dt.
+        dt: sample period [s].
+
+    Raises:
+        InvalidInput: bad shapes / values, or ``q[-1] == q[0]`` (no displacement: undefined).
+    """
+    q, dt = _samples("q", q, 4), _dt(dt)
+    if not np.any(q[-1] - q[0]):
+        raise InvalidInput("q ends where it starts (q[-1] == q[0]); the jerk ratio is undefined")
+    return rms_joint_jerk(q, dt) / rms_joint_jerk(sampled_quintic(q[0], q[-1], q.shape[0]), dt)
+
+
+def peak_joint_acceleration(qd, dt) -> float:
+    """Peak joint acceleration [rad/s^2]: ``max over k, j of |qd[k+1, j] - qd[k, j]| / dt``.
+
+    Args:
+        qd: joint velocities [rad/s] (measured, not commanded), shape (T, n), T >= 2.
+        dt: sample period [s].
+    """
+    qd, dt = _samples("qd", qd, 2), _dt(dt)
+    return float(np.max(np.abs(np.diff(qd, axis=0))) / dt)
+
+
+def first_step_acceleration(qd, dt) -> float:
+    """Joint acceleration of the first step [rad/s^2]: ``max over j of |qd[1, j] - qd[0, j]| / dt``.
+
+    With ``qd[0]`` the reset observation's velocities, this says how hard a policy starts.
+
+    Args:
+        qd: joint velocities [rad/s], shape (T, n), T >= 2.
+        dt: sample period [s].
+    """
+    qd, dt = _samples("qd", qd, 2), _dt(dt)
+    return float(np.max(np.abs(qd[1] - qd[0])) / dt)
 
 
 def smoothness_report(q, pos, actions, dt) -> dict[str, float]:

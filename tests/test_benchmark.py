@@ -6,6 +6,7 @@ episode of a shipped one. Subprocesses run in a temporary folder outside the clo
 """
 
 import csv
+import math
 import os
 import re
 import shutil
@@ -15,6 +16,7 @@ import sys
 import time
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import yaml
@@ -143,6 +145,14 @@ def test_summary_matches_episodes_and_markdown(small_run):
         for text, key in zip(shown, ("success_rate", "ci_low", "ci_high")):
             assert_close(text, s[key])
         assert int(cell["grasp breaks"]) == int(s["grasp_breaks"])
+        assert int(cell["collisions"]) == int(s["collisions"]) == sum(r["collided"] == "True" for r in eps)
+        ratios = [float(r["jerk_ratio"]) for r in eps if r["jerk_ratio"] != ""]
+        assert int(s["jerk_ratio_n"]) == len(ratios) == 3
+        assert float(s["jerk_ratio_median"]) == pytest.approx(np.median(ratios))
+        assert float(s["jerk_ratio_p90"]) == pytest.approx(np.percentile(ratios, 90))
+        med, p90 = FLOAT.findall(cell["jerk ratio median [p90]"])
+        assert_close(med, s["jerk_ratio_median"])
+        assert_close(p90, s["jerk_ratio_p90"])
         for key, head in B.METRICS:
             text = cell[head]
             if s[f"{key}_mean"] == "":
@@ -390,6 +400,13 @@ def test_missing_model_zip_is_named(tmp_path):
         (["--policies", "joint,joint"], r"listed twice"),
         (["--policies", "joint,,random"], r"empty name"),
         (["--ablation", "--policies", "cartesian"], r"12-D"),
+        (["--frontier-durations", "1,0"], r"--frontier-durations='1,0' is invalid"),
+        (["--frontier-durations", "1,x"], r"--frontier-durations='1,x' is invalid"),
+        (["--frontier-durations", "1,1"], r"distinct"),
+        (["--frontier", "--ablation"], r"--frontier goes with the main run"),
+        (["--policies", "joint", "--frontier", "--action-mode", "projected"], r"'cartesian@0.6s'.*does not support"),
+        (["--policies", "cartesian@0s"], r"'cartesian@0s': the plan duration must be .* > 0"),
+        (["--policies", "random@1s"], r"unknown policy 'random@1s'.*cartesian@1.5s"),
     ],
 )
 def test_malformed_options_error_before_running(args, pattern, tmp_path):
@@ -597,3 +614,149 @@ def test_same_task_for_every_fixed_payload():
     # the same start pose from the table; the arms settle under the payload at reset (a sag of < 1 cm)
     assert np.linalg.norm(obs[0][OBS["object_pos"]] - obs[1][OBS["object_pos"]]) < 0.01
     assert np.all(np.isfinite(obs[0][OBS["object_pos"]]))
+
+
+# ------------------------------------------------------------------------------ jerk, accelerations, collisions
+class _Recorded(gym.Wrapper):
+    """Keeps every observation; step k's info reports the collision_counts[k] and depths[k] given."""
+
+    def __init__(self, env, counts, depths):
+        super().__init__(env)
+        self.counts, self.depths, self.obs, self.states = counts, depths, [], []
+
+    def _state(self):
+        d = self.env.unwrapped.data
+        return np.concatenate([d.qpos[:12], d.qvel[:12]])
+
+    def reset(self, **kw):
+        obs, info = self.env.reset(**kw)
+        self.obs, self.states = [obs], [self._state()]
+        return obs, info
+
+    def step(self, action):
+        obs, r, term, trunc, info = self.env.step(action)
+        k = len(self.obs) - 1
+        info = dict(info, collision_count=self.counts[k], collision_depth=self.depths[k])
+        self.obs.append(obs)
+        self.states.append(self._state())
+        return obs, r, term, trunc, info
+
+
+def test_episode_record_has_the_jerk_ratio_accelerations_and_collisions():
+    from dualarm_env import metrics
+    from dualarm_env.policies import QuinticJointPolicy
+
+    counts = [0] * 300
+    depths = [0.0] * 300
+    counts[5:8], depths[5:8] = [1, 2, 1], [0.001, 0.004, 0.002]  # 3 steps in contact, deepest 4 mm
+    counts[20], depths[20] = 1, 0.003
+    env = _Recorded(B.make_env({}, 250), counts, depths)
+    rec, _ = B.run_episode(env, QuinticJointPolicy(env), B.SEED_BASE)
+    states = np.asarray(env.states)  # the simulated joints, not the float32 observation
+    q, qd, dt = states[:, :12], states[:, 12:], 0.02
+    assert len(states) == rec["steps"] + 1 > 21 and rec["success"]
+    assert rec["rms_joint_jerk"] == pytest.approx(metrics.rms_joint_jerk(q, dt), rel=1e-12)
+    assert rec["jerk_ratio"] == pytest.approx(metrics.jerk_ratio(q, dt), rel=1e-12)
+    assert rec["jerk_ratio"] == pytest.approx(
+        rec["rms_joint_jerk"] / metrics.rms_joint_jerk(metrics.sampled_quintic(q[0], q[-1], len(q)), dt)
+    )
+    assert rec["peak_joint_acceleration"] == pytest.approx(np.max(np.abs(np.diff(qd, axis=0))) / dt)
+    assert rec["first_step_acceleration"] == pytest.approx(np.max(np.abs(qd[1] - qd[0])) / dt)
+    assert rec["peak_joint_acceleration"] > rec["first_step_acceleration"] > 0
+    assert (rec["collided"], rec["collision_steps"], rec["max_collision_depth"]) == (True, 4, 0.004)
+    clean = _Recorded(B.make_env({}, 250), [0] * 300, [0.0] * 300)
+    rec, _ = B.run_episode(clean, QuinticJointPolicy(clean), B.SEED_BASE)
+    assert (rec["collided"], rec["collision_steps"], rec["max_collision_depth"]) == (False, 0, 0.0)
+
+
+def test_a_one_step_episode_has_accelerations_but_no_jerk_ratio():
+    env = B.make_env({"grip_force_limit": 1e-3}, 250)  # both grasps break on the first step
+    rec, _ = B.run_episode(env, None, B.SEED_BASE)
+    assert rec["steps"] == 1 and rec["jerk_ratio"] is None  # 2 samples: no jerk
+    assert rec["peak_joint_acceleration"] == rec["first_step_acceleration"] >= 0
+
+
+def test_summary_counts_collisions_and_takes_the_jerk_ratio_median_and_p90():
+    from dualarm_env.benchmark_report import markdown_table, summarize
+
+    base = {k: 1.0 for k in B.EPISODE_FIELDS[2:]} | {"success": True, "grasp_broken": False}
+    ratios = [1.2, None, 3.0, 1.0, 2.0, math.nan]  # 4 defined: median 1.6, p90 = 2 + 0.7 (3 - 2) = 2.7
+    records = [dict(base, jerk_ratio=x, collided=i in (1, 4)) for i, x in enumerate(ratios)]
+    row = summarize(records, policy="p")
+    assert row["collisions"] == 2 and row["grasp_breaks"] == 0
+    assert (row["jerk_ratio_median"], row["jerk_ratio_n"]) == (pytest.approx(1.6), 4)
+    assert row["jerk_ratio_p90"] == pytest.approx(2.7)
+    heads, rows = md_table(markdown_table([row], [("policy", "policy")]))
+    cell = dict(zip(heads, rows[0]))
+    assert cell["collisions"] == "2" and cell["jerk ratio median [p90]"] == "1.6 [2.7] (n=4)"
+    assert heads.index("collisions") == heads.index("grasp breaks") + 1
+
+
+# ------------------------------------------------------------------------------ time-jerk frontier
+def test_frontier_run(tmp_path):
+    out = tmp_path / "fr"
+    args = ["--policies", "cartesian", "--episodes", "2", "--workers", "1", "--out", str(out)]
+    res = B.main(args + ["--frontier", "--frontier-durations", "0.8,2.0"])
+    for name in ("frontier.csv", "frontier_episodes.csv", "time_jerk.md", "time_jerk.png", "summary.csv"):
+        assert (out / name).is_file(), name
+    assert (out / "time_jerk.png").read_bytes()[:8] == PNG_MAGIC
+    assert not (out / "frontier_episodes.partial.csv").exists()
+    rows = read_csv(out / "frontier.csv")
+    assert [(r["planner"], float(r["duration"])) for r in rows] == [
+        ("cartesian", 0.8),
+        ("cartesian", 2.0),
+        ("joint", 0.8),
+        ("joint", 2.0),
+    ]
+    eps = read_csv(out / "frontier_episodes.csv")
+    assert list(eps[0])[:3] == ["policy", "planner", "duration"]
+    main_seeds = [int(r["seed"]) for r in read_csv(out / "episodes.csv")]
+    for r in rows:
+        mine = [e for e in eps if e["planner"] == r["planner"] and float(e["duration"]) == float(r["duration"])]
+        assert [int(e["seed"]) for e in mine] == main_seeds == [B.SEED_BASE, B.SEED_BASE + 1]
+        assert int(r["episodes"]) == 2 and int(r["successes"]) == sum(e["success"] == "True" for e in mine)
+        ok = [e for e in mine if e["success"] == "True"]
+        assert float(r["rms_jerk_median"]) == pytest.approx(np.median([float(e["rms_joint_jerk"]) for e in ok]))
+        assert float(r["time_median"]) == pytest.approx(np.median([float(e["time_to_success"]) for e in ok]))
+    fast, slow = rows[0], rows[1]  # cartesian at 0.8 s and 2.0 s: slower is smoother
+    assert float(slow["rms_jerk_median"]) < float(fast["rms_jerk_median"])
+    assert float(slow["time_median"]) > float(fast["time_median"])
+    table = md_rows((out / "time_jerk.md").read_text())
+    assert len(table["cartesian"]) == 3 and len(table["joint"]) == 2  # + the main run's cartesian
+    assert [c["duration [s]"] for c in table["cartesian"]] == ["0.8", "2", "-"]
+    assert len(res["frontier"]) == 4 and len(res["frontier_episodes"]) == 8
+
+
+def test_time_jerk_row_takes_medians_over_the_successful_episodes():
+    from dualarm_env.benchmark_report import time_jerk_row, time_jerk_table
+
+    def rec(success, t, jerk, ratio):
+        return {"success": success, "time_to_success": t, "rms_joint_jerk": jerk, "jerk_ratio": ratio}
+
+    records = [
+        rec(True, 1.0, 2.0, 1.1),
+        rec(False, None, 900.0, 50.0),
+        rec(True, 2.0, 4.0, None),
+        rec(True, 4.0, 3.0, 1.3),
+    ]
+    row = time_jerk_row(records, planner="cartesian", duration=1.5)
+    assert (row["planner"], row["duration"], row["episodes"], row["successes"]) == ("cartesian", 1.5, 4, 3)
+    assert (row["time_median"], row["rms_jerk_median"], row["jerk_ratio_median"]) == pytest.approx((2.0, 3.0, 1.2))
+    none = time_jerk_row(records[1:2], planner="random")
+    assert (none["successes"], none["time_median"], none["jerk_ratio_median"]) == (0, None, None)
+    heads, rows = md_table(time_jerk_table([row, none]))
+    assert rows == [["cartesian", "1.5", "4", "3", "2", "3", "1.2"], ["random", "-", "1", "0", "-", "-", "-"]]
+
+
+def test_jerk_is_measured_on_the_motion_not_the_noisy_observation():
+    from dualarm_env import metrics
+    from dualarm_env.policies import QuinticJointPolicy
+
+    env = _Recorded(B.make_env({"joint_noise_std": 0.0005}, 250), [0] * 300, [0.0] * 300)
+    rec, _ = B.run_episode(env, QuinticJointPolicy(env), B.SEED_BASE + 1)
+    observed = metrics.rms_joint_jerk(np.asarray(env.obs, dtype=float)[:, OBS["q"]], 0.02)
+    simulated = metrics.rms_joint_jerk(np.asarray(env.states)[:, :12], 0.02)
+    # 0.5 mrad of encoder noise read as jerk is ~280 rad/s^3; the arms' own jerk (the feedback
+    # reacting to the noise) is a fraction of it
+    assert rec["rms_joint_jerk"] == pytest.approx(simulated, rel=1e-12)
+    assert observed > 150 and simulated < observed / 3

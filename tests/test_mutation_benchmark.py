@@ -117,15 +117,19 @@ class _Zero:
 
 
 def _by_hand(env, policy, seed, options=None):
-    """The episode stepped here: observations, actions, rewards, infos."""
+    """The episode stepped here: observations, actions, rewards, infos (``env.states``: the
+    simulated joint angles and velocities, (steps + 1, 24))."""
     obs, _ = env.reset(seed=seed, options=options)
     hist, actions, rewards, infos = [obs], [], [], []
+    d = env.unwrapped.data
+    env.states = [np.concatenate([d.qpos[:12], d.qvel[:12]])]
     start = True
     while True:
         a, _ = policy.predict(obs, state=None, episode_start=np.array([start]), deterministic=True)
         start = False
         obs, r, term, trunc, info = env.step(np.asarray(a, dtype=np.float32))
         hist.append(obs)
+        env.states.append(np.concatenate([d.qpos[:12], d.qvel[:12]]))
         actions.append(np.asarray(a, dtype=float))
         rewards.append(r)
         infos.append(info)
@@ -160,7 +164,8 @@ def test_the_first_success_is_timed_and_the_record_matches_the_episode():
     assert (rec["success"], rec["grasp_broken"], rec["steps"]) == (True, False, 150)
     assert rec["time_to_success"] == pytest.approx(first * 0.02)
     dt = 0.02
-    q, p = hist[:, OBS["q"]], hist[:, OBS["object_pos"]]
+    p, states = hist[:, OBS["object_pos"]], np.asarray(env.states)
+    q, qd = states[:, :12], states[:, 12:]  # the motion simulated, not the float32 observation
     forces = [abs(info["internal_force"]) for info in infos]
     path = np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1))
     assert rec["final_pos_error"] == infos[-1]["pos_error"]
@@ -173,7 +178,7 @@ def test_the_first_success_is_timed_and_the_record_matches_the_episode():
     assert rec["action_change"] == pytest.approx(metrics.mean_squared_action_change(actions))
     assert rec["path_length"] == pytest.approx(path)
     assert rec["path_ratio"] == pytest.approx(path / np.linalg.norm(hist[0, OBS["goal_pos"]] - p[0]))
-    assert rec["joint_energy"] == pytest.approx(np.sum(hist[1:, OBS["qd"]] ** 2) * dt)
+    assert rec["joint_energy"] == pytest.approx(np.sum(qd[1:] ** 2) * dt)
     # the trace: the reset observation and every step, master arm and object
     assert (trace["seed"], trace["success"], trace["steps"], trace["grasp_broken"]) == (SEED, True, 150, False)
     np.testing.assert_allclose(trace["t"], np.arange(151) * dt)
