@@ -84,7 +84,8 @@ def _build(spec: dict):
     """(env, policy) for a policy spec; policy None for ``random`` (one RandomPolicy per episode).
 
     A scripted spec with a ``duration`` [s] (not None) builds ``cls(env, duration=duration)``: a
-    quintic planner with that fixed plan duration.
+    quintic planner with that fixed plan duration; a ``duration_scale`` builds
+    ``cls(env, duration_scale=...)``: its default duration times that factor.
     """
     env = make_env(spec["env_kwargs"], spec["time_limit"])
     if spec["kind"] == "learned":
@@ -97,6 +98,8 @@ def _build(spec: dict):
     if cls is RandomPolicy:
         return env, None
     kw = {} if spec.get("duration") is None else {"duration": float(spec["duration"])}
+    if spec.get("duration_scale") is not None:
+        kw["duration_scale"] = float(spec["duration_scale"])
     if spec["plan_mode"] != spec["env_kwargs"]["action_mode"]:  # the ablation's joint plan in free mode
         plan_env = make_env({**spec["env_kwargs"], "action_mode": spec["plan_mode"]}, spec["time_limit"])
         policy = cls(plan_env, **kw)
@@ -424,8 +427,10 @@ def _learned_spec(name: str, path: Path, opts: argparse.Namespace, base_kwargs: 
     }
 
 
-#: A scripted planner with a fixed plan duration [s]: ``cartesian@1.5s``, ``joint@0.8s``.
-_TIMED = re.compile(r"(joint|cartesian)@(\d+(?:\.\d*)?|\.\d+)s")
+#: A scripted planner with a fixed plan duration [s], ``cartesian@1.5s``, ``joint@0.8s``, or its
+#: default duration scaled, ``cartesian@x0.8`` (the base of the residual policies).
+_NUMBER = r"(\d+(?:\.\d*)?|\.\d+)"
+_TIMED = re.compile(rf"(joint|cartesian)@(?:{_NUMBER}s|x{_NUMBER})")
 
 
 def _scripted_spec(
@@ -468,8 +473,13 @@ def resolve_policies(names: list[str], opts: argparse.Namespace, base_kwargs: di
             raise BenchmarkError(f"--policies has an empty name: {','.join(names)!r}")
         timed = _TIMED.fullmatch(name)
         if name in SCRIPTED or timed:
-            base, duration = (timed.group(1), float(timed.group(2))) if timed else (name, None)
+            base, duration = (timed.group(1), timed.group(2) and float(timed.group(2))) if timed else (name, None)
             spec = _scripted_spec(name, base, duration, opts, base_kwargs, defaults)
+            if timed and timed.group(3):
+                scale = float(timed.group(3))
+                if not 0 < scale <= 4:
+                    raise BenchmarkError(f"policy {name!r}: the duration scale must be in (0, 4]")
+                spec["duration_scale"] = scale
         elif name in shipped:
             spec = _learned_spec(name, shipped[name], opts, base_kwargs)
         elif _looks_like_path(name):
@@ -485,7 +495,8 @@ def resolve_policies(names: list[str], opts: argparse.Namespace, base_kwargs: di
             valid = list(SCRIPTED) + list(shipped)
             raise BenchmarkError(
                 f"unknown policy {name!r}: valid names are {', '.join(valid)}, "
-                "a planner with a fixed duration (joint@<T>s, cartesian@<T>s, e.g. cartesian@1.5s), "
+                "a planner with a fixed duration (joint@<T>s, cartesian@<T>s, e.g. cartesian@1.5s) or "
+                "a scaled one (joint@x<k>, cartesian@x<k>, e.g. cartesian@x0.8), "
                 "or a path to an SB3 model .zip / run folder (dualarm-train or rl-baselines3-zoo)"
             )
         if spec["name"] in seen:

@@ -760,3 +760,22 @@ def test_jerk_is_measured_on_the_motion_not_the_noisy_observation():
     # reacting to the noise) is a fraction of it
     assert rec["rms_joint_jerk"] == pytest.approx(simulated, rel=1e-12)
     assert observed > 150 and simulated < observed / 3
+
+
+def test_a_scaled_planner_is_the_residual_policies_base():
+    import argparse
+
+    opts = argparse.Namespace(action_mode=None)
+    (spec,) = benchmark_episodes.resolve_policies(["cartesian@x0.8"], opts, {})
+    assert (spec["duration_scale"], spec["duration"], spec["env_kwargs"]["action_mode"]) == (0.8, None, "object")
+    env, policy = benchmark_episodes._build(spec)
+    assert policy.duration_scale == 0.8
+    rec, _ = B.run_episode(env, policy, B.SEED_BASE)
+    # the residual env's zero action is this planner: the same episode
+    res = B.make_env({"action_mode": "object", "residual_base": "cartesian", "residual_duration_scale": 0.8}, 250)
+    zero = type("Zero", (), {"predict": lambda self, o, **kw: (np.zeros(6, np.float32), None)})()
+    rec_res, _ = B.run_episode(res, zero, B.SEED_BASE)
+    assert rec["success"] and rec_res["steps"] == rec["steps"]
+    assert rec_res["rms_joint_jerk"] == pytest.approx(rec["rms_joint_jerk"], rel=0.02)
+    with pytest.raises(B.BenchmarkError, match="duration scale"):
+        benchmark_episodes.resolve_policies(["cartesian@x5"], opts, {})
