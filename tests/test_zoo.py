@@ -4,6 +4,7 @@ The trainer's own loader and builder (dualarm_env.train_schema) are the referenc
 zoo file must mean once rl_zoo3 has read it (``yaml.safe_load``, then ``eval`` of the string forms).
 """
 
+import shlex
 import shutil
 import subprocess
 import sys
@@ -65,7 +66,10 @@ def test_each_zoo_file_means_what_the_trainer_builds(name):
     assert ("noise_type" in entry) == (cfg["noise_type"] is not None)
     assert ("--vec-env subproc" in text) == (cfg["vec_env"] == "subproc")
     cli_kwargs = [f"{k}:{v!r}" for k, v in cfg["env_kwargs"].items()]  # what zoo's --env-kwargs evals back
-    assert ("--env-kwargs " + " ".join(cli_kwargs) in text) == bool(cli_kwargs)
+    command = next((line for line in text.splitlines() if "--env-kwargs " in line and "-conf" in line), "")
+    # the shell's words after --env-kwargs (strings are quoted for the shell)
+    words = shlex.split(command.lstrip("# ").split("--env-kwargs", 1)[1]) if command else []
+    assert words == cli_kwargs
 
 
 def test_reserved_keys_zoo_lacks_go_where_zoo_reads_them(tmp_path):

@@ -1,0 +1,55 @@
+#!/bin/bash
+# The smoothness study (docs/details.md, "Smoothness routes"): train every route over seeds with
+# the same budget, evaluate every run on the benchmark's 100 held-out episodes, aggregate over
+# seeds, draw the time-jerk frontier. From a clone's root; results go to $OUT (default
+# out/smoothness; results/smoothness refreshes the committed ones).
+#   bash tools/smoothness_study.sh train     # the trainings (hours on 2 cores; skips finished runs)
+#   bash tools/smoothness_study.sh evaluate  # benchmark, seed statistics, frontier, train-fast table
+set -euo pipefail
+RUNS=${RUNS:-runs/seeds}
+OUT=${OUT:-out/smoothness}
+export MUJOCO_GL=${MUJOCO_GL:-egl}
+
+train() {  # config seed...: 50k steps each, evaluated every 5k steps on 10 episodes
+  local cfg=$1; shift
+  for s in "$@"; do
+    [ -f "$RUNS/${cfg}_50k_s$s/model.zip" ] && continue
+    dualarm-train --algo sac --config "$cfg" --seed "$s" --total-timesteps 50000 --eval-freq 5000 \
+      --eval-episodes 10 --run-dir "$RUNS" --run-name "${cfg}_50k_s$s" --no-progress
+  done
+}
+
+case "${1:-}" in
+train)
+  for cfg in sac_residual_smooth sac_residual sac_nosmooth sac_lowpass; do train "$cfg" 0 1 2 3 4; done
+  ;;
+evaluate)
+  runs() { ls -d "$RUNS"/"$1"_50k_s* | while read -r d; do [ -s "$d/model.zip" ] && echo "$d"; done; }
+  # the same filter bolted onto the policies trained without it
+  views=()
+  for d in $(runs sac_nosmooth); do
+    v="$RUNS/views/sac_nosmooth+lowpass_50k_s${d##*_s}"
+    python tools/with_env_args.py "$d" "$v" action_smoothing=0.8 >/dev/null
+    views+=("$v")
+  done
+  for d in $(runs sac_residual); do
+    v="$RUNS/views/sac_residual+lowpass+0.1_50k_s${d##*_s}"
+    python tools/with_env_args.py "$d" "$v" action_smoothing=0.8 residual_scale=0.1 >/dev/null
+    views+=("$v")
+  done
+  learned=$(printf '%s,' $(runs sac_residual_smooth) $(runs sac_residual) $(runs sac_lowpass) $(runs sac_nosmooth) "${views[@]}")
+  dualarm-benchmark --policies "joint,cartesian,cartesian@x0.8,sac_master_lowpass,${learned%,}" \
+    --episodes 100 --workers 2 --out "$OUT/benchmark"
+  dualarm-seeds "$OUT/benchmark/episodes.csv" --out "$OUT/seeds" --min-seeds 3 --exclude sac_master_lowpass
+  # the frontier, with the first seed of each route
+  first() { runs "$1" | head -1; }
+  dualarm-benchmark --policies "joint,cartesian,cartesian@x0.8,$(first sac_residual_smooth),$(first sac_residual),$(first sac_lowpass),$(first sac_nosmooth)" \
+    --episodes 100 --workers 2 --frontier --out "$OUT/frontier"
+  python tools/train_fast.py $(runs sac_residual_smooth) $(runs sac_residual) $(runs sac_lowpass) $(runs sac_nosmooth) \
+    --out "$OUT/train_fast.md" --conditions "${CONDITIONS:-}"
+  ;;
+*)
+  echo "usage: $0 train|evaluate" >&2
+  exit 2
+  ;;
+esac
