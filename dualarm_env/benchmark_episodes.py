@@ -473,7 +473,8 @@ def resolve_policies(names: list[str], opts: argparse.Namespace, base_kwargs: di
             raise BenchmarkError(f"--policies has an empty name: {','.join(names)!r}")
         timed = _TIMED.fullmatch(name)
         if name in SCRIPTED or timed:
-            base, duration = (timed.group(1), timed.group(2) and float(timed.group(2))) if timed else (name, None)
+            base = timed.group(1) if timed else name
+            duration = float(timed.group(2)) if timed and timed.group(2) else None
             spec = _scripted_spec(name, base, duration, opts, base_kwargs, defaults)
             if timed and timed.group(3):
                 scale = float(timed.group(3))

@@ -39,6 +39,7 @@ from .layout import (
     MEAS_SIZE,
     MEAS_TORQUE_L,
     OBS,
+    filter_slice,
     obs_bounds,
 )
 from .params import ACTION_MODES, PARAM_NAMES, EnvParams
@@ -75,7 +76,10 @@ class DualArmCarryEnv(MujocoEnv):
     ``ValueError``. With ``action_smoothing = b > 0`` the clipped action ``a_t`` first passes a
     first-order low-pass, ``c_t = b c_{t-1} + (1 - b) a_t`` (``c = 0`` at reset; time constant
     ``dt / (1 - b)``), and ``c_t`` is what the table below calls the action; ``b = 0`` (the
-    default) gives ``c_t = a_t``. With ``v = max_joint_speed`` [rad/s]:
+    default) gives ``c_t = a_t``. ``action_filter_order=2`` cascades two such stages,
+    ``d_t = b d_{t-1} + (1 - b) a_t`` and ``c_t = b c_{t-1} + (1 - b) d_t`` (a second-order,
+    critically damped filter: the command's rate, not only its value, changes gradually), and
+    appends ``d_t`` to the observation. With ``v = max_joint_speed`` [rad/s]:
 
     | action_mode | dim | meaning of the action |
     |---|---|---|
@@ -102,7 +106,9 @@ class DualArmCarryEnv(MujocoEnv):
     observation; a zero action is the scripted carry.
 
     ## Observation Space
-    ``Box(low, high, (58,) or (64,), float32)`` (65 or 77 with a residual base); world frame, quaternions (w, x, y, z); every entry
+    ``Box(low, high, (58,) or (64,), float32)`` (65 or 77 with a residual base; 6 or 12 more with
+    a two-stage low-pass); the residual and filter entries are the controller's own state, never
+    delayed; world frame, quaternions (w, x, y, z); every entry
     is clipped to the range below. The layout is defined once, by name, in
     :data:`dualarm_env.layout.OBS` (``obs[OBS["goal_pos"]]``); a test holds this table to it:
 
@@ -127,6 +133,7 @@ class DualArmCarryEnv(MujocoEnv):
     | 52- | previous command ``c_t`` (6 or 12 entries; the clipped action when ``action_smoothing`` = 0) | - | +-1 |
     | next (residual only) | the scripted carry's action ``b_t`` for the next step (6 or 12) | - | +-1 |
     | last (residual only) | plan phase, time since reset / the base plan's duration, clipped | - | 0 to 1 |
+    | last (``action_filter_order=2``) | the low-pass's first stage ``d_t`` (6 or 12) | - | +-1 |
 
     ## Rewards
     ``reward = sum of info["reward_<term>"]``:
@@ -218,6 +225,7 @@ class DualArmCarryEnv(MujocoEnv):
     | max_object_angular_speed | 0.5 | object angular speed at action 1, "object" mode [rad/s] |
     | closure_gain | 10.0 | grasp-error feedback gain k [1/s], at most 1 / dt |
     | action_smoothing | 0.0 | low-pass coefficient b of the action, in [0, 1); 0 = off |
+    | action_filter_order | 1 | stages of the low-pass, 1 or 2 (with b > 0: 2 observes the first stage ``d_t``) |
     | pos_weight | 5.0 | weight of the position error term [per m] |
     | rot_weight | 1.0 | weight of the orientation error term [per rad] |
     | success_weight | 10.0 | success bonus |
@@ -284,7 +292,9 @@ class DualArmCarryEnv(MujocoEnv):
         self._task = dict(TASK_PRESETS[self.params.task])
         self._table = pose_table(self.params.task)
         self._n_act = 6 if self.params.action_mode in ("master", "object") else 12
-        self._obs_low, self._obs_high = obs_bounds(self._n_act, residual=self.params.residual_base is not None)
+        residual, second = self.params.residual_base is not None, self._second_order(self.params)
+        self._obs_low, self._obs_high = obs_bounds(self._n_act, residual=residual, second_order=second)
+        self._filter_sl = filter_slice(self._n_act, residual) if second else None
         observation_space = spaces.Box(self._obs_low, self._obs_high, dtype=np.float32)
         MujocoEnv.__init__(
             self,
@@ -311,6 +321,10 @@ class DualArmCarryEnv(MujocoEnv):
             self._residual = ResidualBase(
                 self, p.residual_base, p.residual_scale, p.residual_duration_scale, self._n_act
             )
+
+    @staticmethod
+    def _second_order(p: EnvParams) -> bool:
+        return p.action_filter_order == 2 and p.action_smoothing > 0
 
     def _check_camera(self, camera_name: str | None, camera_id: int | None) -> None:
         cameras = [self.model.camera(i).name for i in range(self.model.ncam)]
@@ -658,7 +672,11 @@ class DualArmCarryEnv(MujocoEnv):
             raise ResetNeeded(self._needs_reset)
         a = self._check_action(action)
         b = self._p.action_smoothing
-        c = a if b == 0 else b * self._command + (1.0 - b) * a  # the low-pass, when on
+        if self._filter_sl is not None:  # two stages: d_t = b d_t-1 + (1 - b) a_t, c_t = b c_t-1 + (1 - b) d_t
+            self._stage = b * self._stage + (1.0 - b) * a
+            c = b * self._command + (1.0 - b) * self._stage
+        else:
+            c = a if b == 0 else b * self._command + (1.0 - b) * a  # the low-pass, when on
         u = c if self._residual is None else self._residual.command(c)  # the scripted carry + c
         if self._p.action_latency:  # the servos get the command of action_latency steps ago
             self._cmd_fifo.append(u)
@@ -686,6 +704,8 @@ class DualArmCarryEnv(MujocoEnv):
             obs = self._sensor_view(obs)
         if self._residual is not None:
             self._residual.observe(obs, self._elapsed * self._dt_ctrl)
+        if self._filter_sl is not None:
+            obs[self._filter_sl] = self._stage
         self._prev_action = a
         self._command = c
         if self.render_mode == "human":
@@ -911,6 +931,9 @@ class DualArmCarryEnv(MujocoEnv):
             obs = self._sensor_view(obs)
         if self._residual is not None:
             self._residual.start(obs)
+        self._stage = np.zeros(self._n_act)
+        if self._filter_sl is not None:
+            obs[self._filter_sl] = 0.0
         return obs
 
     # ------------------------------------------------------------------ the imperfect robot

@@ -26,6 +26,8 @@ __all__ = [
     "obs_size",
     "obs_bounds",
     "residual_slices",
+    "FILTER_FIELD",
+    "filter_slice",
     "MEAS_SIZE",
 ]
 
@@ -83,8 +85,18 @@ RESIDUAL_FIELDS: tuple[ObsField, ...] = (
 )
 
 
-def obs_size(n_act: int, residual: bool = False) -> int:
-    return OBS_FIXED_SIZE + n_act + (n_act + 1 if residual else 0)
+#: Appended last with a two-stage action low-pass (``action_filter_order=2``).
+FILTER_FIELD = ObsField("filter_state", -1, "-", -1.0, 1.0, "the action low-pass's first stage d_t")
+
+
+def obs_size(n_act: int, residual: bool = False, second_order: bool = False) -> int:
+    return OBS_FIXED_SIZE + n_act + (n_act + 1 if residual else 0) + (n_act if second_order else 0)
+
+
+def filter_slice(n_act: int, residual: bool = False) -> slice:
+    """Slice of ``filter_state`` (the last field) for an action of ``n_act`` entries."""
+    start = obs_size(n_act, residual)
+    return slice(start, start + n_act)
 
 
 def residual_slices(n_act: int) -> dict[str, slice]:
@@ -93,9 +105,9 @@ def residual_slices(n_act: int) -> dict[str, slice]:
     return {"base_action": slice(start, start + n_act), "plan_phase": slice(start + n_act, start + n_act + 1)}
 
 
-def obs_bounds(n_act: int, residual: bool = False) -> tuple[np.ndarray, np.ndarray]:
+def obs_bounds(n_act: int, residual: bool = False, second_order: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """float32 (low, high) of the observation for an action of ``n_act`` entries."""
-    fields = OBS_FIELDS + (RESIDUAL_FIELDS if residual else ())
+    fields = OBS_FIELDS + (RESIDUAL_FIELDS if residual else ()) + ((FILTER_FIELD,) if second_order else ())
     sizes = [n_act if f.size < 0 else f.size for f in fields]
     low = np.concatenate([np.full(n, f.low) for n, f in zip(sizes, fields)]).astype(np.float32)
     high = np.concatenate([np.full(n, f.high) for n, f in zip(sizes, fields)]).astype(np.float32)

@@ -59,6 +59,9 @@ class EnvParams:
     max_object_angular_speed: float = _p(0.5, 'object angular speed at action 1, "object" mode [rad/s]')
     closure_gain: float = _p(10.0, "grasp-error feedback gain k [1/s]")
     action_smoothing: float = _p(0.0, "low-pass coefficient b of the action, in [0, 1); 0 = off")
+    action_filter_order: int = _p(
+        1, "stages of the action low-pass (1 or 2, each with coefficient b); 2 observes the first"
+    )
     pos_weight: float = _p(5.0, "weight of the position error term [per m]")
     rot_weight: float = _p(1.0, "weight of the orientation error term [per rad]")
     success_weight: float = _p(10.0, "success bonus")
@@ -106,6 +109,7 @@ class EnvParams:
         _validate(self)
         object.__setattr__(self, "object_mass_range", tuple(float(v) for v in self.object_mass_range))
         object.__setattr__(self, "frame_skip", int(self.frame_skip))
+        object.__setattr__(self, "action_filter_order", int(self.action_filter_order))
         object.__setattr__(self, "observation_delay", int(self.observation_delay))
         object.__setattr__(self, "action_latency", int(self.action_latency))
         if self.object_friction_range is not None:
@@ -187,6 +191,7 @@ def _validate(p: EnvParams) -> None:
     ):
         need(_finite_number(getattr(p, key)) and getattr(p, key) >= 0, key, "a finite number >= 0")
     need(_finite_number(p.action_smoothing) and 0 <= p.action_smoothing < 1, "action_smoothing", "a number in [0, 1)")
+    need(_is_int(p.action_filter_order) and p.action_filter_order in (1, 2), "action_filter_order", "1 or 2 (an int)")
     mr = p.object_mass_range
     need(
         isinstance(mr, tuple) and len(mr) == 2 and all(_finite_number(v) for v in mr) and 0 < mr[0] <= mr[1],

@@ -126,3 +126,47 @@ def test_same_seed_same_episode():
 def test_bad_residual_arguments(kwargs, needle):
     with pytest.raises(InvalidInput, match=needle):
         DualArmCarryEnv(**kwargs)
+
+
+# ------------------------------------------------------------------ the two-stage low-pass
+def test_second_order_low_pass_cascades_two_stages_and_observes_the_first():
+    b = 0.8
+    env = DualArmCarryEnv(action_smoothing=b, action_filter_order=2)
+    plain = DualArmCarryEnv(action_smoothing=b)
+    assert env.observation_space.shape == (64,) and plain.observation_space.shape == (58,)
+    rng = np.random.default_rng(3)
+    obs, _ = env.reset(seed=5)
+    assert not obs[-6:].any()
+    d, c = np.zeros(6), np.zeros(6)
+    cmd = OBS["command"]
+    for _ in range(15):
+        a = rng.uniform(-1, 1, 6)
+        d = b * d + (1 - b) * a
+        c = b * c + (1 - b) * d
+        obs, *_ = env.step(a)
+        np.testing.assert_allclose(obs[-6:], d, atol=1e-6)
+        np.testing.assert_allclose(obs[cmd.start : cmd.start + 6], c, atol=1e-6)
+    # what reaches the projection is c: the same step as a one-stage env fed the stage d
+    env.reset(seed=5)
+    plain.reset(seed=5)
+    d = np.zeros(6)
+    for _ in range(10):
+        a = rng.uniform(-1, 1, 6)
+        d = b * d + (1 - b) * a
+        o2, *_ = env.step(a)
+        o1, *_ = plain.step(d)
+        np.testing.assert_allclose(o2[: cmd.start + 6], o1[: cmd.start + 6], atol=1e-5)
+
+
+def test_second_order_with_a_residual_observes_both_and_checks():
+    env = gym.make(
+        "DualArmCarry-v0", action_mode="object", residual_base="cartesian", action_smoothing=0.8, action_filter_order=2
+    )
+    assert env.observation_space.shape == (71,)
+    check_env(env.unwrapped, skip_render_check=True)
+
+
+@pytest.mark.parametrize("order", [0, 3, "2", 2.0, True])
+def test_bad_filter_order(order):
+    with pytest.raises(InvalidInput, match="action_filter_order"):
+        DualArmCarryEnv(action_smoothing=0.8, action_filter_order=order)
