@@ -21,31 +21,33 @@ train() {  # config seed...: 50k steps each, evaluated every 5k steps on 10 epis
 
 case "${1:-}" in
 train)
-  for cfg in sac_residual_smooth sac_residual sac_nosmooth sac_lowpass; do train "$cfg" 0 1 2 3 4; done
+  for cfg in sac_residual_smooth2 sac_residual_smooth sac_residual sac_nosmooth sac_lowpass; do train "$cfg" 0 1 2 3 4; done
   ;;
 evaluate)
-  runs() { ls -d "$RUNS"/"$1"_50k_s* | while read -r d; do [ -s "$d/model.zip" ] && echo "$d"; done; }
-  # the same filter bolted onto the policies trained without it
+  runs() { ls -d "$RUNS"/"$1"_50k_s* | while read -r d; do if [ -s "$d/model.zip" ]; then echo "$d"; fi; done; }
+  # the same filter bolted onto the policies trained without it: the env's one-stage low-pass
+  # (and the residual's smaller scale) under sac_nosmooth and sac_residual policies
   views=()
   for d in $(runs sac_nosmooth); do
-    v="$RUNS/views/sac_nosmooth+lowpass_50k_s${d##*_s}"
+    v="$RUNS/views/sac_nosmooth_boltlp_50k_s${d##*_s}"
     python tools/with_env_args.py "$d" "$v" action_smoothing=0.8 >/dev/null
     views+=("$v")
   done
   for d in $(runs sac_residual); do
-    v="$RUNS/views/sac_residual+lowpass+0.1_50k_s${d##*_s}"
+    v="$RUNS/views/sac_residual_boltlp01_50k_s${d##*_s}"
     python tools/with_env_args.py "$d" "$v" action_smoothing=0.8 residual_scale=0.1 >/dev/null
     views+=("$v")
   done
-  learned=$(printf '%s,' $(runs sac_residual_smooth) $(runs sac_residual) $(runs sac_lowpass) $(runs sac_nosmooth) "${views[@]}")
+  learned=$(printf '%s,' $(runs sac_residual_smooth2) $(runs sac_residual_smooth) $(runs sac_residual) $(runs sac_lowpass) \
+    $(runs sac_nosmooth) "${views[@]}")
   dualarm-benchmark --policies "joint,cartesian,cartesian@x0.8,sac_master_lowpass,${learned%,}" \
     --episodes 100 --workers 2 --out "$OUT/benchmark"
   dualarm-seeds "$OUT/benchmark/episodes.csv" --out "$OUT/seeds" --min-seeds 3 --exclude sac_master_lowpass
   # the frontier, with the first seed of each route
   first() { runs "$1" | head -1; }
-  dualarm-benchmark --policies "joint,cartesian,cartesian@x0.8,$(first sac_residual_smooth),$(first sac_residual),$(first sac_lowpass),$(first sac_nosmooth)" \
+  dualarm-benchmark --policies "joint,cartesian,cartesian@x0.8,$(first sac_residual_smooth2),$(first sac_residual_smooth),$(first sac_residual),$(first sac_lowpass)" \
     --episodes 100 --workers 2 --frontier --out "$OUT/frontier"
-  python tools/train_fast.py $(runs sac_residual_smooth) $(runs sac_residual) $(runs sac_lowpass) $(runs sac_nosmooth) \
+  python tools/train_fast.py $(runs sac_residual_smooth2) $(runs sac_residual_smooth) $(runs sac_residual) $(runs sac_lowpass) $(runs sac_nosmooth) \
     --out "$OUT/train_fast.md" --conditions "${CONDITIONS:-}"
   ;;
 *)
