@@ -345,8 +345,9 @@ def main(argv: list[str] | None = None) -> dict:
             "",
             *legend,
             "",
-            "RMS joint jerk is the benchmark's, of the observed joint angles: encoder noise inflates it "
-            "without the arms moving any less smoothly.",
+            "RMS joint jerk and jerk ratio are the benchmark's, of the simulated joint angles (not the observed "
+            "ones): under encoder noise the joint planner, whose feedback acts on the joint angles, really "
+            "moves the arms more roughly; the other policies' jerk barely changes.",
             "",
         ]
     )
