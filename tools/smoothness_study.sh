@@ -21,7 +21,9 @@ train() {  # config seed...: 50k steps each, evaluated every 5k steps on 10 epis
 
 case "${1:-}" in
 train)
-  for cfg in sac_residual_smooth2 sac_residual_smooth sac_residual sac_nosmooth sac_lowpass; do train "$cfg" 0 1 2 3 4; done
+  for cfg in sac_residual_smooth2_b09 sac_residual_smooth2 sac_residual_smooth sac_residual sac_nosmooth sac_lowpass; do
+    train "$cfg" 0 1 2 3 4
+  done
   ;;
 evaluate)
   runs() { ls -d "$RUNS"/"$1"_50k_s* | while read -r d; do if [ -s "$d/model.zip" ]; then echo "$d"; fi; done; }
@@ -38,7 +40,7 @@ evaluate)
     python tools/with_env_args.py "$d" "$v" action_smoothing=0.8 residual_scale=0.1 >/dev/null
     views+=("$v")
   done
-  learned=$(printf '%s,' $(runs sac_residual_smooth2) $(runs sac_residual_smooth) $(runs sac_residual) $(runs sac_lowpass) \
+  learned=$(printf '%s,' $(runs sac_residual_smooth2_b09) $(runs sac_residual_smooth2) $(runs sac_residual_smooth) $(runs sac_residual) $(runs sac_lowpass) \
     $(runs sac_nosmooth) "${views[@]}")
   dualarm-benchmark --policies "joint,cartesian,cartesian@x0.8,sac_master_lowpass,${learned%,}" \
     --episodes 100 --workers 2 --out "$OUT/benchmark"
@@ -47,7 +49,7 @@ evaluate)
   first() { runs "$1" | head -1; }
   dualarm-benchmark --policies "joint,cartesian,cartesian@x0.8,$(first sac_residual_smooth2),$(first sac_residual_smooth),$(first sac_residual),$(first sac_lowpass)" \
     --episodes 100 --workers 2 --frontier --out "$OUT/frontier"
-  python tools/train_fast.py $(runs sac_residual_smooth2) $(runs sac_residual_smooth) $(runs sac_residual) $(runs sac_lowpass) $(runs sac_nosmooth) \
+  python tools/train_fast.py $(runs sac_residual_smooth2_b09) $(runs sac_residual_smooth2) $(runs sac_residual_smooth) $(runs sac_residual) $(runs sac_lowpass) $(runs sac_nosmooth) \
     --out "$OUT/train_fast.md" --conditions "${CONDITIONS:-}"
   ;;
 *)
