@@ -19,7 +19,7 @@ SEEDS = (
 
 
 def test_policies_are_shipped_in_the_package_with_their_records():
-    assert set(SHIPPED) == {"sac_master_lowpass", "sac_residual_smooth2"}, SHIPPED
+    assert set(SHIPPED) == {"sac_master_lowpass", "sac_residual_smooth2", "sac_residual_smooth2_b09"}, SHIPPED
     for name, folder in SHIPPED.items():
         assert folder == POLICY_DIR / name and folder.is_dir()
         for file in ("model.zip", "config.yaml", "RECORD.md", "vecnormalize.pkl"):
