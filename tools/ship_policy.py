@@ -19,6 +19,7 @@ from pathlib import Path
 
 from dualarm_env import learned
 from dualarm_env.config import load_yaml
+from dualarm_env.io import atomic_write_text
 
 ASSETS = Path(learned.__file__).parent / "assets" / "policies"
 
@@ -85,7 +86,7 @@ def main(argv: list[str] | None = None) -> int:
         _eval_table(run / "eval" / "log.csv"),
         "",
     ]
-    (out / "RECORD.md").write_text("\n".join(line for line in text if line is not None))
+    atomic_write_text(out / "RECORD.md", "\n".join(line for line in text if line is not None))
     print(f"shipped {run} as {out} ({(out / 'model.zip').stat().st_size / 1e6:.2f} MB model.zip)")
     return 0
 

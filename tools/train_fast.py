@@ -18,6 +18,8 @@ import statistics
 import sys
 from pathlib import Path
 
+from dualarm_env.io import atomic_write_text
+
 
 def first_at(rows: list[dict], threshold: float) -> dict | None:
     return next((r for r in rows if float(r["success_rate"]) >= threshold), None)
@@ -61,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
         med = f"{statistics.median(hits):.0f}" if hits else "-"
         lines.append(f"| {cfg} | {len(times)} | {len(hits)} | {med} |")
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text("\n".join(lines) + "\n")
+    atomic_write_text(args.out, "\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0
 

@@ -16,6 +16,7 @@ from pathlib import Path
 import yaml
 
 from dualarm_env.config import load_yaml, parse_yaml
+from dualarm_env.io import atomic_write_text
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -36,7 +37,7 @@ def main(argv: list[str] | None = None) -> int:
         if link.is_symlink() or link.exists():
             link.unlink()
         link.symlink_to(run / name)
-    (out / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    atomic_write_text(out / "config.yaml", yaml.safe_dump(cfg, sort_keys=False))
     print(f"{out}: {run.name} with env_kwargs {kwargs}")
     return 0
 
