@@ -350,7 +350,7 @@ def _fixed_payload(opts) -> dict | None:
     return {"mass": opts.mass, "com_offset": opts.com_offset}
 
 
-def _header(opts, seeds, extra: str = "", payload: str | None = None) -> str:
+def _header(opts, seeds, extra: str = "", payload: str | None = None, per: str = "policy") -> str:
     date = _dt.datetime.now().isoformat(timespec="seconds")
     if payload is not None:
         pass
@@ -366,7 +366,7 @@ def _header(opts, seeds, extra: str = "", payload: str | None = None) -> str:
         )
     return (
         f"{ENV_ID} benchmark, {date}, commit {git_commit()}, machine: {machine()}; {len(seeds)} episodes per "
-        f"policy, task {opts.task!r}, seeds {seeds[0]}..{seeds[-1]} (seed base {opts.seed_base}), "
+        f"{per}, task {opts.task!r}, seeds {seeds[0]}..{seeds[-1]} (seed base {opts.seed_base}), "
         f"{payload}{extra}."
     )
 

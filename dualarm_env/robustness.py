@@ -44,7 +44,7 @@ Output (``--out``, checked writable before any episode runs):
 * ``robustness.png``: grouped bars per condition and policy, success rate (95% CI) and median
   time to rest.
 
-Errors (exit code 2, ``error: ...`` on stderr, before any episode runs): an unknown condition
+Errors (exit code 1, ``error: ...`` on stderr, before any episode runs): an unknown condition
 (listing the valid ones), an unknown policy (listing the valid ones), ``--episodes`` < 1,
 ``--workers`` < 1, ``--seed-base`` < 0, an ``--out`` that cannot take the results. Ctrl-C: 130.
 
@@ -331,6 +331,7 @@ def main(argv: list[str] | None = None) -> dict:
         seeds,
         extra=f"; robustness sweep, the knobs at the values of the env preset {PRESET!r}; "
         f"wall time {wall:.1f} s with {opts.workers} worker(s)",
+        per="policy and condition",
         payload=f"random payload (mass U{tuple(d['object_mass_range'])} kg, CoM offset U(+-{d['com_offset_range']})^3 m; "
         f"the realistic condition: the preset's ranges)",
     )
@@ -364,14 +365,14 @@ def main(argv: list[str] | None = None) -> dict:
 
 
 def cli(argv: list[str] | None = None) -> int:
-    """The ``dualarm-robustness`` command: :func:`main`, bad input reported as ``error: ...`` (exit code 2)."""
+    """The ``dualarm-robustness`` command: :func:`main`, bad input reported as ``error: ...`` (exit code 1, as the other commands)."""
     try:
         main(argv)
     except DualArmError as exc:  # BenchmarkError, OutputError, a config or model that cannot be read
         print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return 1
     except SystemExit as exc:  # --help (0), usage errors (2)
-        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
     except KeyboardInterrupt:  # what had finished is on disk (see benchmark._run_kept), and said so
         print("interrupted", file=sys.stderr)
         return 130

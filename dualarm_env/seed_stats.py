@@ -829,12 +829,12 @@ def main(argv: Sequence[str] | None = None) -> Report:
 
 
 def cli(argv: Sequence[str] | None = None) -> int:
-    """The ``dualarm-seeds`` command: :func:`main`, bad input reported as ``error: ...`` (exit code 2)."""
+    """The ``dualarm-seeds`` command: :func:`main`, bad input reported as ``error: ...`` (exit code 1, as the other commands)."""
     try:
         main(argv)
     except DualArmError as exc:  # InvalidInput, OutputError
         print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return 1
     except SystemExit as exc:  # --help (0), usage errors (2)
         return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
     return 0

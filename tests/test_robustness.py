@@ -80,6 +80,7 @@ def test_run_writes_every_file(small_run):
     assert {"policy", "condition", "seed", "success", "time_to_success", "rms_joint_jerk"} <= set(eps[0])
     header = (out / "robustness.md").read_text().splitlines()[0]
     assert "commit" in header and "machine" in header and "wall time" in header and "worker(s)" in header
+    assert "2 episodes per policy and condition" in header
 
 
 def test_table_has_a_row_per_policy_and_condition(small_run):
@@ -105,12 +106,12 @@ def test_unknown_condition_errors_naming_the_valid_ones(tmp_path, capsys):
         ["--policies", "joint", "--episodes", "1", "--conditions", "nominal,gravity", "--out", str(tmp_path / "o")]
     )
     err = capsys.readouterr().err
-    assert rc == 2
+    assert rc == 1
     assert "gravity" in err and all(c in err for c in R.conditions())
     assert not (tmp_path / "o").exists()  # nothing ran, nothing written
-    assert R.cli(["--policies", "joint,nope", "--out", str(tmp_path / "o")]) == 2
+    assert R.cli(["--policies", "joint,nope", "--out", str(tmp_path / "o")]) == 1
     assert "unknown policy 'nope'" in capsys.readouterr().err
-    assert R.cli(["--episodes", "0", "--out", str(tmp_path / "o")]) == 2
+    assert R.cli(["--episodes", "0", "--out", str(tmp_path / "o")]) == 1
     assert "--episodes=0" in capsys.readouterr().err
 
 

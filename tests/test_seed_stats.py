@@ -354,10 +354,10 @@ def _bad_inputs(tmp_path: Path) -> dict[str, tuple[list[str], str]]:
         "group syntax",
     ],
 )
-def test_cli_bad_input_exits_2_naming_it(tmp_path, capsys, case):
+def test_cli_bad_input_exits_1_naming_it(tmp_path, capsys, case):
     args, needle = _bad_inputs(tmp_path)[case]
     out = tmp_path / "out"
-    assert S.cli([*args, "--out", str(out), "--reps", "10"]) == 2
+    assert S.cli([*args, "--out", str(out), "--reps", "10"]) == 1
     err = capsys.readouterr().err
     assert err.startswith("error: ") and needle in err, err
     assert not (out / "seeds.md").exists()
@@ -368,9 +368,9 @@ def test_bad_input_is_invalid_input(tmp_path):
         S.main([str(tmp_path / "none.csv"), "--out", str(tmp_path / "o")])
 
 
-def test_out_not_writable_exits_2(tmp_path, capsys):
+def test_out_not_writable_exits_1(tmp_path, capsys):
     rng = np.random.default_rng(10)
     good = write_csv(tmp_path / "good.csv", config_rows("c", 2, 0.8, 1.0, rng))
     (tmp_path / "file").write_text("x")
-    assert S.cli([str(good), "--out", str(tmp_path / "file" / "sub")]) == 2
+    assert S.cli([str(good), "--out", str(tmp_path / "file" / "sub")]) == 1
     assert "is a file" in capsys.readouterr().err
