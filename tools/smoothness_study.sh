@@ -45,9 +45,10 @@ evaluate)
   dualarm-benchmark --policies "joint,cartesian,cartesian@x0.8,sac_master_lowpass,${learned%,}" \
     --episodes 100 --workers 2 --out "$OUT/benchmark"
   dualarm-seeds "$OUT/benchmark/episodes.csv" --out "$OUT/seeds" --min-seeds 3 --exclude sac_master_lowpass
-  # the frontier, with the first seed of each route
+  # the frontier: the shipped policies (b09 is its config's seed 4, smooth2 seed 0, sac_master_lowpass
+  # sac_lowpass at 150k steps, seed 0) and the first seed of the other routes
   first() { runs "$1" | head -1; }
-  dualarm-benchmark --policies "joint,cartesian,cartesian@x0.8,$(first sac_residual_smooth2),$(first sac_residual_smooth),$(first sac_residual),$(first sac_lowpass)" \
+  dualarm-benchmark --policies "joint,cartesian,cartesian@x0.8,sac_residual_smooth2_b09,sac_residual_smooth2,$(first sac_residual_smooth),$(first sac_residual),sac_master_lowpass" \
     --episodes 100 --workers 2 --frontier --out "$OUT/frontier"
   python tools/train_fast.py $(runs sac_residual_smooth2_b09) $(runs sac_residual_smooth2) $(runs sac_residual_smooth) $(runs sac_residual) $(runs sac_lowpass) $(runs sac_nosmooth) \
     --out "$OUT/train_fast.md" --conditions "${CONDITIONS:-}"
