@@ -100,7 +100,9 @@ __all__ = [
 
 #: Folder of the shipped policies: ``<name>/model.zip`` (+ ``vecnormalize.pkl``, ``config.yaml``, ...).
 POLICY_DIR = Path(str(resources.files("dualarm_env") / "assets" / "policies"))
-ALGO_NAMES = ("sac", "td3", "ppo")
+#: The trainer's algorithms (train_schema.ALGOS, without importing SB3 here); ``caps`` is
+#: :class:`dualarm_env.caps.CAPSSAC`, SB3's SAC with a regularised actor.
+ALGO_NAMES = ("sac", "td3", "ppo", "caps")
 _CHECKPOINT = re.compile(r"(.*)_(\d+)_steps\.zip")
 MANIFEST_FORMAT = "dualarm-train save 1"
 _ZOO_TAG = "!!python/object/apply:collections.OrderedDict"
@@ -114,9 +116,13 @@ def shipped_policies() -> dict[str, Path]:
 
 
 def algo_class(algo: str) -> type[BaseAlgorithm]:
-    """The SB3 class of an algorithm name (``sac``, ``td3``, ``ppo``)."""
+    """The SB3 class of an algorithm name (``sac``, ``td3``, ``ppo``; ``caps``: :class:`~dualarm_env.caps.CAPSSAC`)."""
     if algo not in ALGO_NAMES:
         raise ConfigError(f"unknown algo {algo!r}: expected one of {sorted(ALGO_NAMES)}")
+    if algo == "caps":
+        from .caps import CAPSSAC
+
+        return CAPSSAC
     import stable_baselines3
 
     return getattr(stable_baselines3, algo.upper())
@@ -140,10 +146,13 @@ def zip_timesteps(path: Path) -> int:
 
 
 def algo_from_zip(path: Path) -> str:
-    """The algorithm of an SB3 model zip, from its policy class's module."""
+    """The algorithm of an SB3 model zip, from its policy class's module (``caps``: SAC's policy, with CAPS weights saved)."""
     zip_timesteps(path)  # clear error if missing/corrupt
     with zipfile.ZipFile(path) as z:
-        module = json.loads(z.read("data")).get("policy_class", {}).get("__module__", "")
+        data = json.loads(z.read("data"))
+    module = data.get("policy_class", {}).get("__module__", "")
+    if ".sac." in module and "caps_temporal" in data:  # CAPSSAC saves its attributes beside SAC's
+        return "caps"
     for name in ALGO_NAMES:
         if f".{name}." in module:
             return name
@@ -544,7 +553,7 @@ class LoadedPolicy:
     """What :func:`load_policy` returns.
 
     Attributes:
-        model: the SB3 algorithm (SAC/TD3/PPO).
+        model: the SB3 algorithm (SAC/TD3/PPO, or CAPSSAC).
         obs_rms: the VecNormalize statistics (a VecNormalize with ``training=False``,
             ``norm_reward=False`` and no env attached) or None when the run did not normalise.
         env: when ``load_policy`` got an ``env``: it as a VecEnv (a gym.Env is put in a

@@ -107,7 +107,9 @@ def _arg(default, help: str, **kw):
 
 @dataclass
 class Args:
-    algo: str | None = _arg(None, "algorithm: sac, td3 or ppo (taken from config.yaml with --resume)")
+    algo: str | None = _arg(
+        None, "algorithm: sac, td3, ppo or caps (SAC + CAPS smoothness) (taken from config.yaml with --resume)"
+    )
     config: str | None = _arg(
         None,
         f"training config: a shipped name ({', '.join(available('train'))}) "
@@ -193,7 +195,7 @@ def parse_args(
                 f"{', '.join('--' + k.replace('_', '-') for k in RESUME_FLAGS)}"
             )
     if args.resume is None and args.algo is None:
-        parser.error("--algo is required (one of sac, td3, ppo) unless --resume is given")
+        parser.error(f"--algo is required (one of {', '.join(ALGOS)}) unless --resume is given")
     for name in ("eval_freq", "eval_episodes", "checkpoint_freq", "torch_threads", "n_envs", "total_timesteps"):
         v = getattr(args, name)
         lo = 1 if name in ("eval_episodes", "torch_threads", "n_envs", "total_timesteps") else 0

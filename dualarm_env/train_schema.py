@@ -23,6 +23,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
+from .caps import CAPSSAC
 from .config import load_yaml, parse_yaml, resolve
 from .exceptions import ConfigError
 
@@ -48,8 +49,9 @@ __all__ = [
 # ---------------------------------------------------------------------------------------------
 # Tables: algorithms, names allowed in YAML for torch classes, reserved config keys
 # ---------------------------------------------------------------------------------------------
-ALGOS: dict[str, type[BaseAlgorithm]] = {"sac": SAC, "td3": TD3, "ppo": PPO}
-OFF_POLICY = ("sac", "td3")
+#: ``caps``: SAC with the CAPS smoothness terms in the actor's loss (:mod:`dualarm_env.caps`).
+ALGOS: dict[str, type[BaseAlgorithm]] = {"sac": SAC, "td3": TD3, "ppo": PPO, "caps": CAPSSAC}
+OFF_POLICY = ("sac", "td3", "caps")
 
 ACTIVATIONS: dict[str, type[torch.nn.Module]] = {
     "relu": torch.nn.ReLU,
@@ -79,7 +81,7 @@ RESERVED_KEYS: dict[str, Any] = {
     # The horizon: gym.make(max_episode_steps=...), the TimeLimit; null keeps the registered one.
     # DualArmCarry-v0's elapsed-time observation follows it.
     "max_episode_steps": None,
-    "noise_type": None,  # SAC/TD3 exploration noise: null, "normal" or "ornstein-uhlenbeck"
+    "noise_type": None,  # SAC/TD3 (and CAPS) exploration noise: null, "normal" or "ornstein-uhlenbeck"
     "noise_std": 0.1,  # its standard deviation, in units of the [-1, 1] action box
 }
 # Constructor parameters the trainer sets itself, and why a config may not.
@@ -185,8 +187,10 @@ def _check_train_freq(x):
 
 
 def _check_ent_coef(algo):
+    learned = issubclass(ALGOS[algo], SAC)  # SAC and CAPS learn it ("auto"); TD3 and PPO take a number
+
     def check(x):
-        if algo == "sac" and isinstance(x, str):
+        if learned and isinstance(x, str):
             if x == "auto" or (
                 x.startswith("auto_") and _is_num(parse_yaml(x[5:], "ent_coef")) and parse_yaml(x[5:], "ent_coef") > 0
             ):
@@ -258,6 +262,9 @@ def _value_checks(algo: str) -> dict[str, Callable[[Any], Any]]:
         "rollout_buffer_kwargs": _mapping("rollout_buffer_kwargs"),
         "max_episode_steps": opt(ints("max_episode_steps", 1)),
         "noise_std": lambda x: _as_num("noise_std", x, 0),
+        "caps_temporal": lambda x: _as_num("caps_temporal", x, 0),
+        "caps_spatial": lambda x: _as_num("caps_spatial", x, 0),
+        "caps_sigma": lambda x: _as_num("caps_sigma", x, 0, lo_open=True),
     }
 
 

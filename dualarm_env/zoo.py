@@ -11,7 +11,9 @@ every shipped config (``--check``: only say which files are stale; a test runs i
         -conf "$(python -m dualarm_env.zoo --path sac_lowpass)"
 
 The algorithm is the config name's first part (``sac_lowpass`` -> ``sac``); zoo takes it from
-``--algo``. Key by key (ours -> zoo's):
+``--algo``. Only the algorithms rl_zoo3 has (:data:`ZOO_ALGOS`) export: a ``caps_*`` config
+(:mod:`dualarm_env.caps`, SAC with a regularised actor, ours alone) is refused by :func:`to_zoo`
+and skipped when every file is written or checked (:func:`exportable`). Key by key (ours -> zoo's):
 
 | our key | in the zoo file |
 |---|---|
@@ -41,11 +43,26 @@ from .config import CONFIG_DIR, available, resolve
 from .exceptions import ConfigError, DualArmError
 from .io import atomic_write_text, ensure_writable
 
-__all__ = ["ENV_ID", "ZOO_DIR", "algo_of", "check", "cli", "main", "render", "to_zoo", "write_all", "zoo_file"]
+__all__ = [
+    "ENV_ID",
+    "ZOO_ALGOS",
+    "ZOO_DIR",
+    "algo_of",
+    "check",
+    "cli",
+    "exportable",
+    "main",
+    "render",
+    "to_zoo",
+    "write_all",
+    "zoo_file",
+]
 
 ENV_ID = "DualArmCarry-v0"
 ZOO_DIR = CONFIG_DIR / "zoo"
 COMMAND = "python -m dualarm_env.zoo"
+#: The trainer's algorithms that rl_zoo3 2.9 has (not ``caps``).
+ZOO_ALGOS = ("sac", "td3", "ppo")
 
 
 def algo_of(name: str) -> str:
@@ -57,6 +74,22 @@ def algo_of(name: str) -> str:
         raise ConfigError(
             f"cannot tell the algorithm of config {name!r}: its name must start with one of {sorted(ALGOS)} "
             "(e.g. sac_lowpass), or pass algo="
+        )
+    return algo
+
+
+def exportable() -> list[str]:
+    """The shipped training configs that have a zoo file: those whose algorithm rl_zoo3 has (:data:`ZOO_ALGOS`)."""
+    return [name for name in available("train") if algo_of(name) in ZOO_ALGOS]
+
+
+def _zoo_algo(name_or_path: str | Path, algo: str | None = None) -> str:
+    """The config's algorithm (``algo``, else :func:`algo_of`); ConfigError if rl_zoo3 does not have it."""
+    algo = algo or algo_of(str(name_or_path))
+    if algo not in ZOO_ALGOS:
+        raise ConfigError(
+            f"config {str(name_or_path)!r} is for {algo}, which rl_zoo3 does not have (it has {list(ZOO_ALGOS)}): "
+            f"no zoo file; train it with dualarm-train --algo {algo} --config {name_or_path}"
         )
     return algo
 
@@ -96,7 +129,7 @@ def to_zoo(name_or_path: str | Path, algo: str | None = None, env_id: str = ENV_
     """
     from .train_schema import load_config
 
-    algo = algo or algo_of(str(name_or_path))
+    algo = _zoo_algo(name_or_path, algo)
     cfg = load_config(name_or_path, algo, env_id)  # validated: reserved keys + "hyperparams"
     hyper = dict(cfg["hyperparams"])
     entry: dict[str, Any] = {"policy": cfg["policy"], "n_timesteps": cfg["n_timesteps"], "n_envs": cfg["n_envs"]}
@@ -127,7 +160,7 @@ def _store_dict_arg(key: str, value: Any) -> str:
 
 def render(name: str, algo: str | None = None, env_id: str = ENV_ID) -> str:
     """The text of ``configs/zoo/<name>.yml``: a header saying how it was made and how to use it, then YAML."""
-    algo = algo or algo_of(name)
+    algo = _zoo_algo(name, algo)
     zoo, flag_list = to_zoo(name, algo, env_id)
     flags = " ".join(flag_list)
     source = resolve(name, "train")
@@ -157,7 +190,7 @@ def zoo_file(name: str, folder: Path = ZOO_DIR) -> Path:
 def check(folder: Path = ZOO_DIR) -> list[str]:
     """What differs between the shipped configs and the zoo files in ``folder`` (empty: all current)."""
     folder = Path(folder)
-    names = available("train")
+    names = exportable()
     problems = []
     for name in names:
         path = zoo_file(name, folder)
@@ -165,14 +198,18 @@ def check(folder: Path = ZOO_DIR) -> list[str]:
             problems.append(f"{path} is missing")
         elif path.read_text() != render(name):
             problems.append(f"{path} is out of date")
-    problems += [f"{p} has no source config" for p in sorted(folder.glob("*.yml")) if p.stem not in names]
+    for p in sorted(folder.glob("*.yml")):
+        if p.stem in available("train") and p.stem not in names:
+            problems.append(f"{p} should not exist: its config's algorithm is not one of {list(ZOO_ALGOS)}")
+        elif p.stem not in names:
+            problems.append(f"{p} has no source config")
     return problems
 
 
 def write_all(folder: Path = ZOO_DIR) -> list[Path]:
-    """Write ``<folder>/<name>.yml`` for every shipped training config; all are converted before any is written."""
+    """Write ``<folder>/<name>.yml`` for every :func:`exportable` shipped config; all are converted before any is written."""
     ensure_writable(folder, "--out")
-    texts = {name: render(name) for name in available("train")}
+    texts = {name: render(name) for name in exportable()}
     return [atomic_write_text(zoo_file(name, folder), text) for name, text in texts.items()]
 
 
@@ -190,7 +227,9 @@ def main(argv: list[str] | None = None) -> dict:
     if opts.path is not None:
         path = zoo_file(opts.path, opts.out)
         if not path.is_file():
-            raise ConfigError(f"no zoo file {str(path)!r}; shipped configs: {available('train')}")
+            if opts.path in available("train"):
+                _zoo_algo(opts.path)  # a caps config: say why it has no zoo file
+            raise ConfigError(f"no zoo file {str(path)!r}; configs with a zoo file: {exportable()}")
         print(path)
         result["path"] = path
     elif opts.check:
