@@ -483,3 +483,12 @@ def test_sweep_on_a_cluster_survives_a_dead_worker_and_ctrl_c(cluster, tmp_path)
     assert {k: cfg[k] for k in RESERVED_KEYS} == {k: run_cfg[k] for k in RESERVED_KEYS}
     assert math.isfinite(float(best["mean_reward_mean"]))
     assert json.loads(best["hyperparameters"]) == {}
+
+
+def test_sweep_knows_every_trainer_algorithm():
+    """sweep.py lists the algorithms without importing SB3; the list must match the trainer's."""
+    from dualarm_env import learned, sweep
+    from dualarm_env.train_schema import ALGOS
+
+    assert set(sweep.ALGO_NAMES) == set(ALGOS) == set(learned.ALGO_NAMES)
+    assert sweep.SweepSpec().algo_of("caps_residual") == "caps"
