@@ -10,12 +10,15 @@ RUNS=${RUNS:-runs/seeds}
 OUT=${OUT:-out/smoothness}
 export MUJOCO_GL=${MUJOCO_GL:-egl}
 
-train() {  # config seed...: 50k steps each, evaluated every 5k steps on 10 episodes
+train() {  # config seed...: 50k steps each, evaluated every 5k steps on 10 episodes; ALGO (sac) and STEPS override
   local cfg=$1; shift
+  local steps=${STEPS:-50000} freq=5000
+  [ "$steps" -gt 50000 ] && freq=10000
   for s in "$@"; do
-    [ -f "$RUNS/${cfg}_50k_s$s/model.zip" ] && continue
-    dualarm-train --algo sac --config "$cfg" --seed "$s" --total-timesteps 50000 --eval-freq 5000 \
-      --eval-episodes 10 --run-dir "$RUNS" --run-name "${cfg}_50k_s$s" --no-progress
+    local name="${cfg}_$((steps / 1000))k_s$s"
+    [ -f "$RUNS/$name/model.zip" ] && continue
+    dualarm-train --algo "${ALGO:-sac}" --config "$cfg" --seed "$s" --total-timesteps "$steps" --eval-freq "$freq" \
+      --eval-episodes 10 --run-dir "$RUNS" --run-name "$name" --no-progress
   done
 }
 
@@ -24,9 +27,14 @@ train)
   for cfg in sac_residual_smooth2_b09 sac_residual_smooth2 sac_residual_smooth sac_residual sac_nosmooth sac_lowpass; do
     train "$cfg" 0 1 2 3 4
   done
+  ALGO=caps train caps_residual 0 1 2 3 4
+  # the from-scratch low-pass at the shipped sac_master_lowpass's budget; that policy is its seed 0
+  # (copy dualarm_env/assets/policies/sac_master_lowpass to $RUNS/sac_lowpass_150k_s0, eval_log.csv
+  # as eval/log.csv, instead of training it again)
+  STEPS=150000 train sac_lowpass 0 1 2 3 4
   ;;
 evaluate)
-  runs() { ls -d "$RUNS"/"$1"_50k_s* | while read -r d; do if [ -s "$d/model.zip" ]; then echo "$d"; fi; done; }
+  runs() { ls -d "$RUNS"/"$1"_"${2:-50k}"_s* | while read -r d; do if [ -s "$d/model.zip" ]; then echo "$d"; fi; done; }
   # the same filter bolted onto the policies trained without it: the env's one-stage low-pass
   # (and the residual's smaller scale) under sac_nosmooth and sac_residual policies
   views=()
@@ -40,17 +48,18 @@ evaluate)
     python tools/with_env_args.py "$d" "$v" action_smoothing=0.8 residual_scale=0.1 >/dev/null
     views+=("$v")
   done
-  learned=$(printf '%s,' $(runs sac_residual_smooth2_b09) $(runs sac_residual_smooth2) $(runs sac_residual_smooth) $(runs sac_residual) $(runs sac_lowpass) \
-    $(runs sac_nosmooth) "${views[@]}")
+  learned=$(printf '%s,' $(runs caps_residual) $(runs sac_residual_smooth2_b09) $(runs sac_residual_smooth2) $(runs sac_residual_smooth) \
+    $(runs sac_residual) $(runs sac_lowpass 150k) $(runs sac_lowpass) $(runs sac_nosmooth) "${views[@]}")
   dualarm-benchmark --policies "joint,cartesian,cartesian@x0.8,sac_master_lowpass,${learned%,}" \
     --episodes 100 --workers 2 --out "$OUT/benchmark"
-  dualarm-seeds "$OUT/benchmark/episodes.csv" --out "$OUT/seeds" --min-seeds 3 --exclude sac_master_lowpass
+  dualarm-seeds "$OUT/benchmark/episodes.csv" --out "$OUT/seeds" --min-seeds 5 --exclude sac_master_lowpass
   # the frontier: the shipped policies (b09 is its config's seed 4, smooth2 seed 0, sac_master_lowpass
   # sac_lowpass at 150k steps, seed 0) and the first seed of the other routes
   first() { runs "$1" | head -1; }
   dualarm-benchmark --policies "joint,cartesian,cartesian@x0.8,sac_residual_smooth2_b09,sac_residual_smooth2,$(first sac_residual_smooth),$(first sac_residual),sac_master_lowpass" \
     --episodes 100 --workers 2 --frontier --out "$OUT/frontier"
-  python tools/train_fast.py $(runs sac_residual_smooth2_b09) $(runs sac_residual_smooth2) $(runs sac_residual_smooth) $(runs sac_residual) $(runs sac_lowpass) $(runs sac_nosmooth) \
+  python tools/train_fast.py $(runs caps_residual) $(runs sac_residual_smooth2_b09) $(runs sac_residual_smooth2) $(runs sac_residual_smooth) $(runs sac_residual) \
+    $(runs sac_lowpass 150k) $(runs sac_lowpass) $(runs sac_nosmooth) \
     --out "$OUT/train_fast.md" --conditions "${CONDITIONS:-}"
   ;;
 *)

@@ -36,7 +36,7 @@ def main(argv: list[str] | None = None) -> int:
         "# Time to the first evaluation at >= 99% success",
         "",
         f"Each run's evaluations during training (10 deterministic episodes on the eval env, seed + 10 000, every "
-        f"5000 steps); wall time since training started, evaluations included. {args.conditions}",
+        f"5000 steps for the 50k-step runs, 10 000 for the 150k-step runs: each run's eval.freq); wall time since training started, evaluations included. {args.conditions}",
         "",
         "| run | first eval >= 99% [steps] | wall time to it [s] | final eval success | total wall time [s] |",
         "|---|---|---|---|---|",
