@@ -168,6 +168,7 @@ trainer (:mod:`dualarm_env.train`).
 from __future__ import annotations
 
 import argparse
+import csv
 import datetime as _dt
 import math
 import os
@@ -541,20 +542,25 @@ def _run_kept(
     """
     partial = out / f"{stem}.partial.csv"
     partial.unlink(missing_ok=True)  # a previous interrupted run's: this run replaces --out's files
-    total, kept = len(specs) * len(seeds), [0]
+    total = len(specs) * len(seeds)
 
     def keep(records: list[dict]) -> None:
         write_csv(partial, records, fields)
-        kept[0] = len(records)
+
+    def on_disk() -> int:  # what the partial file holds (written atomically: the old rows or the new)
+        try:
+            with partial.open(newline="") as f:
+                return max(sum(1 for _ in csv.reader(f)) - 1, 0)
+        except OSError:
+            return 0
 
     try:
         records, traces = run_jobs(specs, seeds, workers, on_progress=keep, **kw)
     except BaseException:
-        what = (
-            f"{kept[0]} of {total} episodes had finished; they are in {partial}"
-            if kept[0]
-            else "no episode had finished"
-        )
+        # counted from the file, not from a counter set after each write: a Ctrl-C between the
+        # write and the counter's update would report one chunk fewer than the file holds
+        kept = on_disk()
+        what = f"{kept} of {total} episodes had finished; they are in {partial}" if kept else "no episode had finished"
         print(f"note: the benchmark stopped before its end: {what}", file=sys.stderr, flush=True)
         raise
     path = write_csv(out / f"{stem}.csv", records, fields)
