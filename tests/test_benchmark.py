@@ -779,3 +779,29 @@ def test_a_scaled_planner_is_the_residual_policies_base():
     assert rec_res["rms_joint_jerk"] == pytest.approx(rec["rms_joint_jerk"], rel=0.02)
     with pytest.raises(B.BenchmarkError, match="duration scale"):
         benchmark_episodes.resolve_policies(["cartesian@x5"], opts, {})
+
+
+def test_interrupt_note_counts_what_the_partial_file_holds(tmp_path, monkeypatch, capsys):
+    # Ctrl-C right after a chunk's rows reached the partial file: the note must say what the file
+    # holds (10), not the count before that write (5)
+    real_write = B.write_csv
+    writes = []
+
+    def write_then_interrupt(path, rows, fields):
+        res = real_write(path, rows, fields)
+        writes.append(len(rows))
+        if len(writes) == 2:
+            raise KeyboardInterrupt
+        return res
+
+    def fake_run_jobs(specs, seeds, workers, on_progress, **kw):
+        on_progress([{"policy": "p", "seed": s} for s in seeds[:5]])
+        on_progress([{"policy": "p", "seed": s} for s in seeds[:10]])
+        raise AssertionError("not reached")
+
+    monkeypatch.setattr(B, "write_csv", write_then_interrupt)
+    monkeypatch.setattr(B, "run_jobs", fake_run_jobs)
+    with pytest.raises(KeyboardInterrupt):
+        B._run_kept([{}], list(range(20)), 1, tmp_path, "episodes", ["policy", "seed"])
+    assert len(read_csv(tmp_path / "episodes.partial.csv")) == 10
+    assert "10 of 20 episodes had finished" in capsys.readouterr().err
