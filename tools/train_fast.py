@@ -38,8 +38,9 @@ def main(argv: list[str] | None = None) -> int:
         f"Each run's evaluations during training (10 deterministic episodes on the eval env, seed + 10 000, every "
         f"5000 steps for the 50k-step runs, 10 000 for the 150k-step runs: each run's eval.freq); wall time since training started, evaluations included. {args.conditions}",
         "",
-        "| run | first eval >= 99% [steps] | wall time to it [s] | final eval success | total wall time [s] |",
-        "|---|---|---|---|---|",
+        "| run | first eval >= 99% [steps] | wall time to it [s] | best eval success | final eval success | "
+        "total wall time [s] |",
+        "|---|---|---|---|---|---|",
     ]
     by_config: dict[str, list[float | None]] = {}
     for run in sorted(args.runs):
@@ -56,7 +57,8 @@ def main(argv: list[str] | None = None) -> int:
             if hit
             else f"| {run.name} | never | - | "
         )
-        lines[-1] += f"{float(rows[-1]['success_rate']):.2f} | {float(rows[-1]['time_s']):.0f} |"
+        best = max(float(r["success_rate"]) for r in rows)
+        lines[-1] += f"{best:.2f} | {float(rows[-1]['success_rate']):.2f} | {float(rows[-1]['time_s']):.0f} |"
     lines += ["", "| config | runs | reached | median wall time to it [s] |", "|---|---|---|---|"]
     for cfg, times in by_config.items():
         hits = [t for t in times if t is not None]
