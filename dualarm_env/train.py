@@ -116,6 +116,7 @@ from . import learned as L
 from .exceptions import ConfigError, DualArmError, ModelLoadError, OutputError
 from .io import atomic_write_text, ensure_writable
 from .learned import LoadedPolicy, latest_model, load_model, load_policy, load_vecnormalize
+from .pink import attach_pink, pink_action_noise
 from .train_config import (
     PROG,
     Args,
@@ -513,12 +514,27 @@ def _listing(run_dir: Path) -> str:
 # ---------------------------------------------------------------------------------------------
 # Models
 # ---------------------------------------------------------------------------------------------
+def _horizon(cfg: dict) -> int:
+    """The episode horizon [steps]: the config's, else the registered TimeLimit's."""
+    steps = split_horizon(cfg["env_kwargs"], cfg["max_episode_steps"])[1]
+    return int(steps or gym.spec(cfg["env_id"]).max_episode_steps or 1)
+
+
 def _action_noise(cfg: dict, env: VecEnv):
-    if cfg["noise_type"] is None:
+    """Additive action noise (TD3, or SAC with normal/OU noise); SAC's pink noise is its sampling, :func:`_pink`."""
+    if cfg["noise_type"] is None or (cfg["noise_type"] == "pink" and cfg["algo"] != "td3"):
         return None
     n = int(np.prod(env.action_space.shape or (1,)))
+    if cfg["noise_type"] == "pink":
+        return pink_action_noise(n, cfg["noise_std"], _horizon(cfg), cfg["seed"])
     cls = NormalActionNoise if cfg["noise_type"] == "normal" else OrnsteinUhlenbeckActionNoise
     return cls(mean=np.zeros(n), sigma=cfg["noise_std"] * np.ones(n))
+
+
+def _pink(cfg: dict, model: BaseAlgorithm, seed: int) -> None:
+    """SAC and CAPS with ``noise_type: pink``: pink noise in the actions the actor collects (dualarm_env.pink)."""
+    if cfg["noise_type"] == "pink" and cfg["algo"] != "td3":
+        attach_pink(model, cfg["n_envs"], _horizon(cfg), seed)
 
 
 def _new_model(cfg: dict, run_dir: Path) -> tuple[BaseAlgorithm, VecEnv, VecEnv]:
@@ -535,6 +551,7 @@ def _new_model(cfg: dict, run_dir: Path) -> tuple[BaseAlgorithm, VecEnv, VecEnv]
     except (TypeError, ValueError, AssertionError) as exc:
         _close(env, eval_env)
         raise ConfigError(f"{ALGOS[algo].__name__} rejected the hyperparameters {cfg['hyperparams']}: {exc}") from exc
+    _pink(cfg, model, seed)
     return model, env, eval_env
 
 
@@ -610,6 +627,7 @@ def _resumed_model(cfg: dict, run_dir: Path, command: str) -> tuple[BaseAlgorith
     except (AssertionError, ValueError) as exc:
         _close(env, eval_env)
         raise ModelLoadError(f"the save {str(path)!r} does not fit the run's env: {exc}") from exc
+    _pink(cfg, model, cfg["seed"] + start)  # a save does not carry its exploration distribution
     if cfg["algo"] in OFF_POLICY and not L.companions(path)[0].exists():
         print(f"warning: no replay buffer beside {path}; continuing with an empty one", file=sys.stderr)
     trim_eval_logs(run_dir, start)

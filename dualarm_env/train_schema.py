@@ -67,7 +67,8 @@ OPTIMIZERS: dict[str, type[torch.optim.Optimizer]] = {
     "adamw": torch.optim.AdamW,
     "rmsprop": torch.optim.RMSprop,
 }
-NOISE_TYPES = ("normal", "ornstein-uhlenbeck")
+#: ``pink``: 1/f noise (:mod:`dualarm_env.pink`): TD3's additive noise, or SAC's and CAPS's own sampling.
+NOISE_TYPES = ("normal", "ornstein-uhlenbeck", "pink")
 VEC_ENVS = {"dummy": DummyVecEnv, "subproc": SubprocVecEnv}
 
 #: Config keys that are not algorithm arguments, with their defaults.
@@ -81,8 +82,10 @@ RESERVED_KEYS: dict[str, Any] = {
     # The horizon: gym.make(max_episode_steps=...), the TimeLimit; null keeps the registered one.
     # DualArmCarry-v0's elapsed-time observation follows it.
     "max_episode_steps": None,
-    "noise_type": None,  # SAC/TD3 (and CAPS) exploration noise: null, "normal" or "ornstein-uhlenbeck"
-    "noise_std": 0.1,  # its standard deviation, in units of the [-1, 1] action box
+    # SAC/TD3 (and CAPS) exploration noise: null, "normal", "ornstein-uhlenbeck" (added to the actions) or
+    # "pink" (TD3: added; SAC, CAPS: their own Gaussian sampled with 1/f noise, dualarm_env.pink)
+    "noise_type": None,
+    "noise_std": 0.1,  # the added noise's standard deviation, in units of the [-1, 1] action box (not SAC's pink)
 }
 # Constructor parameters the trainer sets itself, and why a config may not.
 TRAINER_OWNED = {
@@ -354,6 +357,8 @@ def _check_reserved(algo: str, out: dict, hyper: dict, params: dict) -> None:
             raise ConfigError(
                 f"noise_type={out['noise_type']!r} is invalid: expected null or one of {list(NOISE_TYPES)}"
             )
+        if out["noise_type"] == "pink" and hyper.get("use_sde"):
+            raise ConfigError("noise_type: pink and use_sde: true both replace SAC's exploration noise: choose one")
     if (
         algo == "ppo"
         and "batch_size" in hyper

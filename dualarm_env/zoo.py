@@ -13,7 +13,8 @@ every shipped config (``--check``: only say which files are stale; a test runs i
 The algorithm is the config name's first part (``sac_lowpass`` -> ``sac``); zoo takes it from
 ``--algo``. Only the algorithms rl_zoo3 has (:data:`ZOO_ALGOS`) export: a ``caps_*`` config
 (:mod:`dualarm_env.caps`, SAC with a regularised actor, ours alone) is refused by :func:`to_zoo`
-and skipped when every file is written or checked (:func:`exportable`). Key by key (ours -> zoo's):
+and skipped when every file is written or checked (:func:`exportable`); so is a config with
+``noise_type: pink`` (:mod:`dualarm_env.pink`), a noise rl_zoo3 does not have. Key by key (ours -> zoo's):
 
 | our key | in the zoo file |
 |---|---|
@@ -78,9 +79,21 @@ def algo_of(name: str) -> str:
     return algo
 
 
+#: The trainer's exploration noises that rl_zoo3 2.9 has (not ``pink``, :mod:`dualarm_env.pink`).
+ZOO_NOISES = (None, "normal", "ornstein-uhlenbeck")
+
+
+def _zoo_noise(name: str, algo: str) -> str | None:
+    from .train_schema import load_config
+
+    return load_config(name, algo, ENV_ID)["noise_type"]
+
+
 def exportable() -> list[str]:
-    """The shipped training configs that have a zoo file: those whose algorithm rl_zoo3 has (:data:`ZOO_ALGOS`)."""
-    return [name for name in available("train") if algo_of(name) in ZOO_ALGOS]
+    """The shipped training configs that have a zoo file: those whose algorithm (:data:`ZOO_ALGOS`) and
+    exploration noise (:data:`ZOO_NOISES`) rl_zoo3 has."""
+    names = [name for name in available("train") if algo_of(name) in ZOO_ALGOS]
+    return [name for name in names if _zoo_noise(name, algo_of(name)) in ZOO_NOISES]
 
 
 def _zoo_algo(name_or_path: str | Path, algo: str | None = None) -> str:
@@ -131,6 +144,12 @@ def to_zoo(name_or_path: str | Path, algo: str | None = None, env_id: str = ENV_
 
     algo = _zoo_algo(name_or_path, algo)
     cfg = load_config(name_or_path, algo, env_id)  # validated: reserved keys + "hyperparams"
+    if cfg["noise_type"] not in ZOO_NOISES:
+        raise ConfigError(
+            f"config {str(name_or_path)!r} explores with noise_type={cfg['noise_type']!r}, which rl_zoo3 does not "
+            f"have (it has {list(ZOO_NOISES[1:])}): no zoo file; train it with dualarm-train --algo {algo} "
+            f"--config {name_or_path}"
+        )
     hyper = dict(cfg["hyperparams"])
     entry: dict[str, Any] = {"policy": cfg["policy"], "n_timesteps": cfg["n_timesteps"], "n_envs": cfg["n_envs"]}
     pk = hyper.pop("policy_kwargs", None)
@@ -200,7 +219,10 @@ def check(folder: Path = ZOO_DIR) -> list[str]:
             problems.append(f"{path} is out of date")
     for p in sorted(folder.glob("*.yml")):
         if p.stem in available("train") and p.stem not in names:
-            problems.append(f"{p} should not exist: its config's algorithm is not one of {list(ZOO_ALGOS)}")
+            problems.append(
+                f"{p} should not exist: its config's algorithm or noise is not one of {list(ZOO_ALGOS)}, "
+                f"{list(ZOO_NOISES)}"
+            )
         elif p.stem not in names:
             problems.append(f"{p} has no source config")
     return problems
@@ -228,7 +250,7 @@ def main(argv: list[str] | None = None) -> dict:
         path = zoo_file(opts.path, opts.out)
         if not path.is_file():
             if opts.path in available("train"):
-                _zoo_algo(opts.path)  # a caps config: say why it has no zoo file
+                to_zoo(opts.path)  # a caps or pink-noise config: say why it has no zoo file
             raise ConfigError(f"no zoo file {str(path)!r}; configs with a zoo file: {exportable()}")
         print(path)
         result["path"] = path

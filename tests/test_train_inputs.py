@@ -47,7 +47,7 @@ def resolve(argv):
         ({"vec_env": "ray"}, "vec_env='ray'"),
         ({"normalize": {"clip_obs": -1}}, "normalize.clip_obs=-1"),
         ({"policy": "BigPolicy"}, "policy='BigPolicy'"),
-        ({"noise_type": "pink"}, "noise_type='pink'"),
+        ({"noise_type": "brown"}, "noise_type='brown'"),
         ({"gamma": 3}, "gamma=3"),
         ({"env_kwargs": {"action_mode": "sideways"}}, "action_mode='sideways'"),
         ({"env_kwargs": {"bogus": 1}}, r"unknown env argument\(s\) \['bogus'\]"),
