@@ -37,8 +37,8 @@ SAC's own term, so it compares with plain SAC runs. ``L_T`` needs consecutive st
 returns (``n_steps > 1``, whose ``s_{t+1}`` is ``s_{t+n}``) are refused with ``caps_temporal > 0``.
 
 :meth:`CAPSSAC.train` is ``stable_baselines3.sac.SAC.train`` of **stable-baselines3 2.9.2**,
-copied unchanged except for the lines marked ``# CAPS``; re-copy it when SB3 changes
-``SAC.train``. :func:`caps_losses` computes ``L_T`` and ``L_S`` on its own (the tests use it).
+copied unchanged except for the lines added (those marked ``# CAPS`` and the block they open); re-copy
+it when SB3 changes ``SAC.train`` (a test compares the copy with the installed SB3's and fails then). :func:`caps_losses` computes ``L_T`` and ``L_S`` on its own (the tests use it).
 """
 
 from __future__ import annotations

@@ -273,3 +273,17 @@ def test_a_caps_run_trains_saves_and_loads_for_evaluation(tmp_path):
         assert type(L.load_policy(bare / "model.zip").model) is C.CAPSSAC
     pendulum(SAC).save(tmp_path / "sac.zip")  # and a plain SAC zip stays sac
     assert L.algo_from_zip(tmp_path / "sac.zip") == "sac"
+
+
+def test_the_train_body_is_sacs_of_the_installed_sb3_plus_caps_lines_only():
+    """CAPSSAC.train is a copy of SAC.train with lines added: an SB3 release that changes SAC.train fails here
+    (re-copy it, caps.py's docstring says how), instead of training with a stale body."""
+    import difflib
+
+    sac = inspect.getsource(SAC.train).splitlines()
+    caps = inspect.getsource(C.CAPSSAC.train).splitlines()
+    ops = difflib.SequenceMatcher(a=sac, b=caps, autojunk=False).get_opcodes()
+    changed = [(tag, sac[i1:i2], caps[j1:j2]) for tag, i1, i2, j1, j2 in ops if tag != "equal"]
+    assert changed and all(tag == "insert" for tag, _, _ in changed), changed  # SAC's lines kept, in order
+    added = [line for _, _, lines in changed for line in lines]
+    assert len(added) == 22 and sum("# CAPS" in line for line in added) == 6
