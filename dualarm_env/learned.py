@@ -101,8 +101,8 @@ __all__ = [
 #: Folder of the shipped policies: ``<name>/model.zip`` (+ ``vecnormalize.pkl``, ``config.yaml``, ...).
 POLICY_DIR = Path(str(resources.files("dualarm_env") / "assets" / "policies"))
 #: The trainer's algorithms (train_schema.ALGOS, without importing SB3 here); ``caps`` is
-#: :class:`dualarm_env.caps.CAPSSAC`, SB3's SAC with a regularised actor.
-ALGO_NAMES = ("sac", "td3", "ppo", "caps")
+#: :class:`dualarm_env.caps.CAPSSAC`, SB3's SAC with a regularised actor; ``sbx_sac`` SBX's SAC (JAX, optional).
+ALGO_NAMES = ("sac", "td3", "ppo", "caps", "sbx_sac")
 _CHECKPOINT = re.compile(r"(.*)_(\d+)_steps\.zip")
 MANIFEST_FORMAT = "dualarm-train save 1"
 _ZOO_TAG = "!!python/object/apply:collections.OrderedDict"
@@ -123,6 +123,10 @@ def algo_class(algo: str) -> type[BaseAlgorithm]:
         from .caps import CAPSSAC
 
         return CAPSSAC
+    if algo == "sbx_sac":
+        from .sbx_backend import sbx_sac
+
+        return sbx_sac()
     import stable_baselines3
 
     return getattr(stable_baselines3, algo.upper())
@@ -151,6 +155,8 @@ def algo_from_zip(path: Path) -> str:
     with zipfile.ZipFile(path) as z:
         data = json.loads(z.read("data"))
     module = data.get("policy_class", {}).get("__module__", "")
+    if module.startswith("sbx.sac."):  # SBX's SAC (before SB3's: the module names share ".sac.")
+        return "sbx_sac"
     if ".sac." in module and "caps_temporal" in data:  # CAPSSAC saves its attributes beside SAC's
         return "caps"
     for name in ALGO_NAMES:

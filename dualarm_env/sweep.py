@@ -173,7 +173,7 @@ DEFAULT_OUT = Path("out") / "sweeps"  # relative to the working directory (git i
 SWEEP_DIR = CONFIG_DIR / "sweeps"
 SEARCHES = ("grid", "optuna")
 METRICS = ("mean_reward", "success_rate")
-ALGO_NAMES = ("sac", "td3", "ppo", "caps")  # the trainer's (train_schema.ALGOS), without importing SB3 here
+ALGO_NAMES = ("sac", "td3", "ppo", "caps", "sbx_sac")  # the trainer's (train_schema.ALGOS), without importing SB3 here
 #: Distributions a search space may name (Ray Tune's; ``randint``/``lograndint`` exclude the upper bound).
 DISTRIBUTIONS = ("uniform", "loguniform", "randint", "lograndint", "choice")
 #: Trainer flags the sweep sets itself (train_args may not).
@@ -233,7 +233,9 @@ class SweepSpec:
     configs: list[str] = _f(
         help="training configs: shipped names or YAML paths (default: sac)", factory=lambda: ["sac"]
     )
-    algo: str | None = _f(None, "sac, td3, ppo or caps for every config (default: the config name's first word)")
+    algo: str | None = _f(
+        None, "sac, td3, ppo, caps or sbx_sac for every config (default: the config name's first word)"
+    )
     seeds: list[int] = _f(help="seeds: 0-4 or 0,1,2 (default: 0)", factory=lambda: [0])
     env_configs: list[str] = _f(help="env presets crossed with the configs (default: none)", factory=list)
     search: str = _f("grid", "grid (every combination) or optuna (Ray Tune's OptunaSearch)")

@@ -1,4 +1,4 @@
-"""Train SAC, TD3, PPO (Stable-Baselines3) or CAPS (SAC with a smoothness-regularised actor) on ``DualArmCarry-v0``.
+"""Train SAC, TD3, PPO (Stable-Baselines3), CAPS (SAC with a smoothness-regularised actor) or SBX's SAC on ``DualArmCarry-v0``.
 
 (Over 600 lines for now: the signal handling and the atomic, manifest-checked saves that make a
 run folder always resumable live here next to the loop they guard; they are the next thing to
@@ -11,6 +11,7 @@ dualarm_env.train`` and, in a clone, ``python train/train.py`` work the same)::
     dualarm-train --algo sac --config sac_lowpass --seed 0     # another shipped config
     dualarm-train --algo sac --config my_sac.yaml              # a file (relative to the working directory)
     dualarm-train --algo caps --config caps_residual           # CAPS (dualarm_env.caps): no config named "caps"
+    dualarm-train --algo sbx_sac --config sac_lowpass          # SBX's SAC, JAX (dualarm_env.sbx_backend; extra [sbx])
     dualarm-train --algo ppo --env-config hard --n-envs 2      # a shipped env preset
     dualarm-train --algo sac --env-kwargs '{"action_mode": "object"}' --env-arg pos_weight=2
     dualarm-train --algo sac --hyperparams learning_starts=500

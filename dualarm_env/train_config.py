@@ -108,7 +108,9 @@ def _arg(default, help: str, **kw):
 @dataclass
 class Args:
     algo: str | None = _arg(
-        None, "algorithm: sac, td3, ppo or caps (SAC + CAPS smoothness) (taken from config.yaml with --resume)"
+        None,
+        "algorithm: sac, td3, ppo, caps (SAC + CAPS smoothness) or sbx_sac (SBX's SAC, JAX, optional) "
+        "(taken from config.yaml with --resume)",
     )
     config: str | None = _arg(
         None,

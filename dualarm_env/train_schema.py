@@ -13,9 +13,9 @@ from __future__ import annotations
 import copy
 import inspect
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import torch
 from stable_baselines3 import PPO, SAC, TD3
@@ -26,6 +26,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 from .caps import CAPSSAC
 from .config import load_yaml, parse_yaml, resolve
 from .exceptions import ConfigError
+from .sbx_backend import flax_activation, sbx_sac
 
 __all__ = [
     "ACTIVATIONS",
@@ -34,6 +35,7 @@ __all__ = [
     "NOISE_TYPES",
     "OFF_POLICY",
     "OPTIMIZERS",
+    "SAC_FAMILY",
     "RESERVED_KEYS",
     "TRAINER_OWNED",
     "VECNORMALIZE_KEYS",
@@ -46,12 +48,37 @@ __all__ = [
     "validate_config",
 ]
 
+
 # ---------------------------------------------------------------------------------------------
 # Tables: algorithms, names allowed in YAML for torch classes, reserved config keys
 # ---------------------------------------------------------------------------------------------
-#: ``caps``: SAC with the CAPS smoothness terms in the actor's loss (:mod:`dualarm_env.caps`).
-ALGOS: dict[str, type[BaseAlgorithm]] = {"sac": SAC, "td3": TD3, "ppo": PPO, "caps": CAPSSAC}
-OFF_POLICY = ("sac", "td3", "caps")
+class _Algos(Mapping[str, type[BaseAlgorithm]]):
+    """The trainer's algorithms by name; ``sbx_sac`` (optional, JAX) is imported when first looked up."""
+
+    _sb3: ClassVar[dict[str, type[BaseAlgorithm]]] = {"sac": SAC, "td3": TD3, "ppo": PPO, "caps": CAPSSAC}
+    _names = ("sac", "td3", "ppo", "caps", "sbx_sac")
+
+    def __getitem__(self, name: str) -> type[BaseAlgorithm]:
+        if name == "sbx_sac":
+            return sbx_sac()
+        return self._sb3[name]
+
+    def __contains__(self, name: object) -> bool:  # without importing the optional backend
+        return name in self._names
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._names)
+
+    def __len__(self) -> int:
+        return len(self._names)
+
+
+#: ``caps``: SAC with the CAPS smoothness terms in the actor's loss (:mod:`dualarm_env.caps`);
+#: ``sbx_sac``: SBX's SAC, JAX (:mod:`dualarm_env.sbx_backend`, optional).
+ALGOS: Mapping[str, type[BaseAlgorithm]] = _Algos()
+OFF_POLICY = ("sac", "td3", "caps", "sbx_sac")
+#: The algorithms that learn SAC's entropy coefficient (``ent_coef: auto``).
+SAC_FAMILY = ("sac", "caps", "sbx_sac")
 
 ACTIVATIONS: dict[str, type[torch.nn.Module]] = {
     "relu": torch.nn.ReLU,
@@ -190,7 +217,7 @@ def _check_train_freq(x):
 
 
 def _check_ent_coef(algo):
-    learned = issubclass(ALGOS[algo], SAC)  # SAC and CAPS learn it ("auto"); TD3 and PPO take a number
+    learned = algo in SAC_FAMILY  # SAC, CAPS and SBX's SAC learn it ("auto"); TD3 and PPO take a number
 
     def check(x):
         if learned and isinstance(x, str):
@@ -347,6 +374,8 @@ def _check_reserved(algo: str, out: dict, hyper: dict, params: dict) -> None:
         raise ConfigError(f"env_kwargs keys must be argument names (strings), got {bad}")
     gamma = hyper.get("gamma", params["gamma"].default if "gamma" in params else None)
     out["normalize"] = _check_normalize(out["normalize"], gamma)
+    if algo == "sbx_sac" and "optimizer_class" in (hyper.get("policy_kwargs") or {}):
+        raise ConfigError("policy_kwargs.optimizer_class names a torch optimizer; sbx_sac (JAX) takes optax ones")
     aliases = ALGOS[algo].policy_aliases
     if out["policy"] not in aliases:
         raise ConfigError(f"policy={out['policy']!r} is invalid: expected one of {sorted(aliases)}")
@@ -357,6 +386,8 @@ def _check_reserved(algo: str, out: dict, hyper: dict, params: dict) -> None:
             raise ConfigError(
                 f"noise_type={out['noise_type']!r} is invalid: expected null or one of {list(NOISE_TYPES)}"
             )
+        if out["noise_type"] == "pink" and algo == "sbx_sac":
+            raise ConfigError("noise_type: pink is for SB3's sac, caps and td3, not sbx_sac (SBX's actor is JAX)")
         if out["noise_type"] == "pink" and hyper.get("use_sde"):
             raise ConfigError("noise_type: pink and use_sde: true both replace SAC's exploration noise: choose one")
     if (
@@ -465,7 +496,10 @@ def build_hyperparams(algo: str, hyperparams: dict) -> dict:
     if isinstance(kw.get("train_freq"), list):
         kw["train_freq"] = tuple(kw["train_freq"])
     pk = kw.get("policy_kwargs")
-    if pk:
+    if pk and algo == "sbx_sac":  # validated: no optimizer_class
+        if "activation_fn" in pk:
+            pk["activation_fn"] = flax_activation(pk["activation_fn"])
+    elif pk:
         if "activation_fn" in pk:
             pk["activation_fn"] = ACTIVATIONS[pk["activation_fn"]]
         if "optimizer_class" in pk:

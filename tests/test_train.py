@@ -378,7 +378,7 @@ def test_yaml_exponent_floats_and_lin_schedules(tmp_path):
         ("sac", {"seed": 3}, r"\['seed'\] cannot be set in a config.*--seed"),
         ("sac", {"vec_env": "ray"}, r"vec_env='ray' is invalid"),
         ("sac", {"optimize_memory_usage": "yes"}, r"optimize_memory_usage='yes' is invalid: expected true or false"),
-        ("dqn", {}, r"unknown algo 'dqn': expected one of \['caps', 'ppo', 'sac', 'td3'\]"),
+        ("dqn", {}, r"unknown algo 'dqn': expected one of \['caps', 'ppo', 'sac', 'sbx_sac', 'td3'\]"),
     ],
 )
 def test_config_errors_name_the_problem(tmp_path, algo, entry, pattern):
