@@ -24,7 +24,8 @@ train() {  # config seed...: 50k steps each, evaluated every 5k steps on 10 epis
 
 case "${1:-}" in
 train)
-  for cfg in sac_residual_smooth2_b09 sac_residual_smooth2 sac_residual_smooth sac_residual sac_nosmooth sac_lowpass; do
+  for cfg in sac_residual_smooth2_b09 sac_residual_smooth2 sac_residual_smooth sac_residual sac_residual_sde sac_residual_pink \
+    sac_nosmooth sac_lowpass; do
     train "$cfg" 0 1 2 3 4
   done
   ALGO=caps train caps_residual 0 1 2 3 4
@@ -49,7 +50,7 @@ evaluate)
     views+=("$v")
   done
   learned=$(printf '%s,' $(runs caps_residual) $(runs sac_residual_smooth2_b09) $(runs sac_residual_smooth2) $(runs sac_residual_smooth) \
-    $(runs sac_residual) $(runs sac_lowpass 150k) $(runs sac_lowpass) $(runs sac_nosmooth) "${views[@]}")
+    $(runs sac_residual) $(runs sac_residual_sde) $(runs sac_residual_pink) $(runs sac_lowpass 150k) $(runs sac_lowpass) $(runs sac_nosmooth) "${views[@]}")
   dualarm-benchmark --policies "joint,cartesian,cartesian@x0.8,sac_master_lowpass,${learned%,}" \
     --episodes 100 --workers 2 --out "$OUT/benchmark"
   dualarm-seeds "$OUT/benchmark/episodes.csv" --out "$OUT/seeds" --min-seeds 5 --exclude sac_master_lowpass
@@ -59,6 +60,7 @@ evaluate)
   dualarm-benchmark --policies "joint,cartesian,cartesian@x0.8,sac_residual_smooth2_b09,sac_residual_smooth2,$(first sac_residual_smooth),$(first sac_residual),sac_master_lowpass" \
     --episodes 100 --workers 2 --frontier --out "$OUT/frontier"
   python tools/train_fast.py $(runs caps_residual) $(runs sac_residual_smooth2_b09) $(runs sac_residual_smooth2) $(runs sac_residual_smooth) $(runs sac_residual) \
+    $(runs sac_residual_sde) $(runs sac_residual_pink) \
     $(runs sac_lowpass 150k) $(runs sac_lowpass) $(runs sac_nosmooth) \
     --out "$OUT/train_fast.md" --conditions "${CONDITIONS:-}"
   ;;
