@@ -3,7 +3,7 @@
 SBX re-implements SB3's algorithms in JAX behind SB3's API, so the trainer, its saves, resume,
 evaluation and the benchmark use it as they use SB3's SAC; a config for ``sac`` (e.g.
 ``--config sac_lowpass``) is a config for ``sbx_sac``. What differs: ``policy_kwargs``'
-``activation_fn`` is the flax function of the same name; ``optimizer_class`` (torch optimizers)
+``activation_fn`` is the flax function that computes the same; ``optimizer_class`` (torch optimizers)
 and ``noise_type: pink`` (it patches SB3's torch actor) are refused; XLA runs on one thread,
 as the trainer runs torch (``XLA_FLAGS`` set before JAX is imported; a value you set yourself
 is kept). SB3 stays the default and the dependency; this one is ``pip install 'dualarm-env[sbx]'``.
@@ -11,24 +11,15 @@ is kept). SB3 stays the default and the dependency; this one is ``pip install 'd
 
 from __future__ import annotations
 
+import functools
 import os
 from typing import Any
 
 from .exceptions import ConfigError
 
-__all__ = ["FLAX_ACTIVATIONS", "XLA_ONE_THREAD", "flax_activation", "sbx_sac"]
+__all__ = ["XLA_ONE_THREAD", "flax_activation", "sbx_sac"]
 
 XLA_ONE_THREAD = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
-#: ``activation_fn`` names (train_schema.ACTIVATIONS') -> attribute of ``flax.linen``.
-FLAX_ACTIVATIONS = {
-    "relu": "relu",
-    "tanh": "tanh",
-    "elu": "elu",
-    "gelu": "gelu",
-    "leaky_relu": "leaky_relu",
-    "silu": "silu",
-    "selu": "selu",
-}
 
 
 def sbx_sac() -> Any:
@@ -44,9 +35,11 @@ def sbx_sac() -> Any:
 
 
 def flax_activation(name: str) -> Any:
-    """The flax.linen activation function of an ``activation_fn`` name."""
-    if name not in FLAX_ACTIVATIONS:
-        raise ConfigError(f"activation_fn={name!r} is unknown: expected one of {sorted(FLAX_ACTIVATIONS)}")
+    """The flax.linen function computing what torch's activation of that name (train_schema.ACTIVATIONS) computes:
+    the same function, not only the same name (flax's ``gelu`` defaults to the tanh approximation; torch's is exact)."""
     import flax.linen as nn
 
-    return getattr(nn, FLAX_ACTIVATIONS[name])
+    fn = getattr(nn, name, None)
+    if fn is None:
+        raise ConfigError(f"activation_fn={name!r} has no flax.linen function")
+    return functools.partial(nn.gelu, approximate=False) if name == "gelu" else fn

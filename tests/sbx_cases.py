@@ -39,7 +39,17 @@ def test_a_sac_config_is_an_sbx_config_with_flax_activations():
     kw = build_hyperparams("sbx_sac", cfg["hyperparams"])
     assert kw["policy_kwargs"]["activation_fn"] is nn.relu and kw["policy_kwargs"]["net_arch"] == [256, 256]
     assert cfg["hyperparams"]["policy_kwargs"]["activation_fn"] == "relu"  # the validated config is not mutated
-    assert all(getattr(nn, v) is B.flax_activation(k) for k, v in B.FLAX_ACTIVATIONS.items())
+
+
+def test_every_activation_name_is_the_same_function_in_flax_as_in_torch():
+    import torch
+
+    from dualarm_env.train_schema import ACTIVATIONS
+
+    x = np.linspace(-4, 4, 201, dtype=np.float32)
+    for name, cls in ACTIVATIONS.items():
+        ours = np.asarray(B.flax_activation(name)(x))
+        assert np.allclose(ours, cls()(torch.from_numpy(x)).numpy(), atol=1e-6), name
 
 
 @pytest.mark.parametrize(

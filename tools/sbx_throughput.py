@@ -3,11 +3,10 @@
     pip install sbx-rl   # optional: not a dependency of dualarm_env
     python tools/sbx_throughput.py --out results/smoothness/sbx_throughput.md --conditions "..."
 
-Both run the from-scratch config's SAC settings (configs/sac_lowpass.yaml: 256x256 ReLU, batch
-256, train_freq 8, learning rate 7.3e-4, gamma 0.98, tau 0.005, learning_starts 2000, automatic
-entropy) on the same env stack as dualarm-train (Monitor, DummyVecEnv, VecNormalize of the
-observations, action_smoothing 0.8), at several gradient_steps. The rate is env steps per second
-of ``learn()`` after the 2000 random warm-up steps (the first call to ``learn``, which also jits
+Both run the from-scratch config (configs/sac_lowpass.yaml, read and built as dualarm-train
+builds it: ``--algo sac`` or ``--algo sbx_sac``, its env stack with VecNormalize) at several
+gradient_steps. The rate is env steps per second
+of ``learn()`` after the config's random warm-up steps (learning_starts) (the first call to ``learn``, which also jits
 SBX's update, is not timed), gradient updates included. One thread per process: torch
 ``set_num_threads(1)``, XLA ``--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1``,
 each run pinned to one core. Throughput only: whether the two learn alike is not measured here.
@@ -24,42 +23,31 @@ import time
 from pathlib import Path
 
 from dualarm_env.io import atomic_write_text
-
-XLA_ONE_THREAD = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+from dualarm_env.sbx_backend import XLA_ONE_THREAD
+from dualarm_env.train_schema import ALGOS, build_hyperparams
 
 
 def _one(backend: str, gradient_steps: int, steps: int, seed: int) -> float:
-    """Runs in a child process: the learning rate of one backend [env steps/s]."""
-    import gymnasium as gym
-    from stable_baselines3.common.monitor import Monitor
-    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+    """Runs in a child process: the learning rate of one backend [env steps/s], on the trainer's own
+    config, hyperparameters and env stack (dualarm-train's resolve_config, build_hyperparams, build_envs)."""
+    import tempfile
 
-    import dualarm_env  # noqa: F401
+    import torch
 
-    env = VecNormalize(
-        DummyVecEnv([lambda: Monitor(gym.make("DualArmCarry-v0", action_smoothing=0.8))]),
-        norm_obs=True,
-        norm_reward=False,
-    )
-    kw = dict(
-        learning_rate=7.3e-4, buffer_size=300_000, batch_size=256, learning_starts=2000, gamma=0.98, tau=0.005,
-        train_freq=8, gradient_steps=gradient_steps, ent_coef="auto", seed=seed, verbose=0,
-    )  # fmt: skip
-    if backend == "sbx":
-        import flax.linen as nn
-        from sbx import SAC as SBXSAC
+    from dualarm_env.train import build_envs
+    from dualarm_env.train_config import parse_args, resolve_config
 
-        model = SBXSAC("MlpPolicy", env, policy_kwargs=dict(net_arch=[256, 256], activation_fn=nn.relu), **kw)
-    else:
-        import torch
-        from stable_baselines3 import SAC
-
-        torch.set_num_threads(1)
-        model = SAC("MlpPolicy", env, policy_kwargs=dict(net_arch=[256, 256]), device="cpu", **kw)
-    model.learn(2000 + 200)  # warm-up and the first updates (SBX compiles here)
-    t = time.perf_counter()
-    model.learn(steps, reset_num_timesteps=False)
-    return steps / (time.perf_counter() - t)
+    algo = "sbx_sac" if backend == "sbx" else "sac"
+    argv = ["--algo", algo, "--config", "sac_lowpass", "--hyperparams", f"gradient_steps={gradient_steps}"]
+    cfg = resolve_config(parse_args(argv), "sbx_throughput")
+    torch.set_num_threads(1)
+    with tempfile.TemporaryDirectory() as tmp:
+        env, _ = build_envs(cfg, Path(tmp), seed)
+        model = ALGOS[algo](cfg["policy"], env, seed=seed, device="cpu", **build_hyperparams(algo, cfg["hyperparams"]))
+        model.learn(cfg["hyperparams"]["learning_starts"] + 200)  # warm-up and the first updates (SBX compiles here)
+        t = time.perf_counter()
+        model.learn(steps, reset_num_timesteps=False)
+        return steps / (time.perf_counter() - t)
 
 
 def _versions() -> dict[str, str]:
