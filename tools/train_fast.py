@@ -4,9 +4,10 @@
         --conditions "what else ran on the machine"
 
 Reads each run folder's ``eval/log.csv`` (written by dualarm-train: timesteps, success_rate over
-the evaluation's episodes, time_s since the start of training) and reports, per run and per
-config (runs named ``<config>_s<seed>``), the first evaluation whose success rate is >= 0.99
-(with 10 evaluation episodes: all 10), its timesteps and wall time, and the final evaluation.
+the evaluation's episodes, time_s since the start of training) and its ``config.yaml`` (the
+algorithm and the evaluation schedule, reported per run), and reports, per run and per config
+(runs named ``<config>_s<seed>``), the first evaluation whose success rate is >= 0.99 (with 10
+evaluation episodes: all 10), its timesteps and wall time, and the final evaluation.
 """
 
 from __future__ import annotations
@@ -18,11 +19,19 @@ import statistics
 import sys
 from pathlib import Path
 
+from dualarm_env.config import load_yaml
 from dualarm_env.io import atomic_write_text
 
 
 def first_at(rows: list[dict], threshold: float) -> dict | None:
     return next((r for r in rows if float(r["success_rate"]) >= threshold), None)
+
+
+def schedule(run: Path) -> tuple[str, str]:
+    """The run's algorithm and its evaluations, "every <freq> steps x <episodes>", from config.yaml."""
+    cfg = load_yaml(run / "config.yaml", "run config")
+    ev = cfg["eval"]
+    return str(cfg["algo"]), f"{int(ev['freq'])} x {int(ev['episodes'])}"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -35,27 +44,30 @@ def main(argv: list[str] | None = None) -> int:
     lines = [
         "# Time to the first evaluation at >= 99% success",
         "",
-        f"Each run's evaluations during training (10 deterministic episodes on the eval env, seed + 10 000, every "
-        f"5000 steps for the 50k-step runs, 10 000 for the 150k-step runs: each run's eval.freq); wall time since training started, evaluations included. {args.conditions}",
+        "Each run's evaluations during training (deterministic episodes on the eval env, seed + 10 000; "
+        "'every' = the run's eval.freq [steps] x its eval.episodes, from its config.yaml); wall time since "
+        f"training started, evaluations included. {args.conditions}",
         "",
-        "| run | first eval >= 99% [steps] | wall time to it [s] | best eval success | final eval success | "
-        "total wall time [s] |",
-        "|---|---|---|---|---|---|",
+        "| run | algo | evaluations every [steps x episodes] | first eval >= 99% [steps] | wall time to it [s] | "
+        "best eval success | final eval success | total wall time [s] |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     by_config: dict[str, list[float | None]] = {}
     for run in sorted(args.runs):
         log = run / "eval" / "log.csv"
-        if not log.is_file():
-            print(f"error: {log} does not exist", file=sys.stderr)
-            return 2
+        for need in (log, run / "config.yaml"):
+            if not need.is_file():
+                print(f"error: {need} does not exist (not a dualarm-train run folder?)", file=sys.stderr)
+                return 2
+        algo, every = schedule(run)
         rows = list(csv.DictReader(log.open()))
         hit = first_at(rows, args.threshold)
         m = re.fullmatch(r"(.+)_s\d+", run.name)
         by_config.setdefault(m.group(1) if m else run.name, []).append(float(hit["time_s"]) if hit else None)
         lines.append(
-            f"| {run.name} | {hit['timesteps'] if hit else 'never'} | {float(hit['time_s']):.0f} | "
+            f"| {run.name} | {algo} | {every} | {hit['timesteps']} | {float(hit['time_s']):.0f} | "
             if hit
-            else f"| {run.name} | never | - | "
+            else f"| {run.name} | {algo} | {every} | never | - | "
         )
         best = max(float(r["success_rate"]) for r in rows)
         lines[-1] += f"{best:.2f} | {float(rows[-1]['success_rate']):.2f} | {float(rows[-1]['time_s']):.0f} |"
