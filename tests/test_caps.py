@@ -20,7 +20,6 @@ from stable_baselines3 import SAC  # noqa: E402
 from dualarm_env import caps as C  # noqa: E402
 from dualarm_env import learned as L  # noqa: E402
 from dualarm_env import train as T  # noqa: E402
-from dualarm_env import zoo as Z  # noqa: E402
 from dualarm_env.exceptions import ConfigError  # noqa: E402
 from dualarm_env.train_config import parse_args, resolve_config  # noqa: E402
 from dualarm_env.train_schema import ALGOS, OFF_POLICY, algo_parameters, build_hyperparams, load_config  # noqa: E402
@@ -235,14 +234,6 @@ def test_caps_residual_is_b09_plus_the_caps_weights():
     same = ("env_kwargs", "env_kwargs_effective", "normalize", "n_timesteps", "n_envs", "max_episode_steps", "policy")
     assert {k: caps[k] for k in same} == {k: base[k] for k in same} and caps["n_timesteps"] == 50_000
     assert build_hyperparams("caps", caps["hyperparams"])["caps_temporal"] == 1.0
-
-
-def test_zoo_refuses_a_caps_config_and_skips_it_when_exporting():
-    with pytest.raises(ConfigError, match=r"'caps_residual' is for caps, which rl_zoo3 does not have"):
-        Z.to_zoo("caps_residual")
-    assert "caps_residual" not in Z.exportable() and "sac_residual_smooth2_b09" in Z.exportable()
-    assert not Z.zoo_file("caps_residual").exists()
-    assert Z.cli(["--path", "caps_residual"]) == 1
 
 
 def test_a_caps_run_trains_saves_and_loads_for_evaluation(tmp_path):

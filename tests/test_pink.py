@@ -18,7 +18,6 @@ from stable_baselines3.common.distributions import SquashedDiagGaussianDistribut
 
 from dualarm_env import pink as P  # noqa: E402
 from dualarm_env import train as T  # noqa: E402
-from dualarm_env import zoo as Z  # noqa: E402
 from dualarm_env.exceptions import ConfigError  # noqa: E402
 from dualarm_env.train_config import parse_args, resolve_config  # noqa: E402
 
@@ -135,14 +134,6 @@ def test_sac_residual_pink_is_sac_residual_plus_pink_noise():
     assert pink["noise_type"] == "pink" and base["noise_type"] is None
     same = ("hyperparams", "env_kwargs", "normalize", "n_timesteps", "n_envs", "max_episode_steps", "policy")
     assert {k: pink[k] for k in same} == {k: base[k] for k in same}
-
-
-def test_zoo_refuses_a_pink_config_and_skips_it_when_exporting():
-    with pytest.raises(ConfigError, match=r"noise_type='pink', which rl_zoo3 does not have"):
-        Z.to_zoo("sac_residual_pink")
-    assert "sac_residual_pink" not in Z.exportable() and "sac_residual" in Z.exportable()
-    assert not Z.zoo_file("sac_residual_pink").exists()
-    assert Z.cli(["--path", "sac_residual_pink"]) == 1
 
 
 # ------------------------------------------------------------------------------ the trainer

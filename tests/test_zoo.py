@@ -33,6 +33,21 @@ def test_the_committed_zoo_files_are_current():
     assert sorted(p.stem for p in Z.ZOO_DIR.glob("*.yml")) == Z.exportable()  # not caps_*: rl_zoo3 has no CAPS
 
 
+@pytest.mark.parametrize(
+    ("name", "why", "kept"),
+    [
+        ("caps_residual", r"'caps_residual' is for caps, which rl_zoo3 does not have", "sac_residual_smooth2_b09"),
+        ("sac_residual_pink", r"noise_type='pink', which rl_zoo3 does not have", "sac_residual"),
+    ],
+)
+def test_zoo_refuses_a_config_it_cannot_express_and_skips_it_when_exporting(name, why, kept):
+    with pytest.raises(ConfigError, match=why):
+        Z.to_zoo(name)
+    assert name not in Z.exportable() and kept in Z.exportable()
+    assert not Z.zoo_file(name).exists()
+    assert Z.cli(["--path", name]) == 1
+
+
 @pytest.mark.parametrize("name", Z.exportable())
 def test_each_zoo_file_means_what_the_trainer_builds(name):
     text = Z.render(name)  # what the generator writes (the test above holds the committed files to it)
