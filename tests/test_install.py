@@ -1,15 +1,17 @@
 """The package works outside the repository after a regular (non-editable) install.
 
 Builds a wheel of this checkout, installs it into a fresh virtual environment (its dependencies
-come from the running interpreter's site-packages, ``--system-site-packages``, so nothing is
-downloaded), and from a temporary folder outside the repository runs what a new user would: an
+come from the running interpreter's site-packages, a venv's or the machine's, through a ``.pth``
+file, so nothing is downloaded), and from a temporary folder outside the repository runs what a new user would: an
 env preset by name, the benchmark with a shipped policy by name, a short training run with a
 shipped config by name, and every console script's ``--help``.
 """
 
 import os
+import site
 import subprocess
 import sys
+import sysconfig
 import venv
 from pathlib import Path
 
@@ -33,6 +35,20 @@ def _run(cmd, cwd, env, timeout=600):
     return proc.stdout
 
 
+def _see_the_running_site_packages(venv_dir: Path) -> None:
+    """Make the running interpreter's site-packages (this venv's, or the machine's) importable
+    in the new venv, after its own. ``system_site_packages=True`` would give the *base*
+    interpreter's instead, which lacks everything when the suite runs inside a venv. The folders
+    are plain path entries: their ``.pth`` files (this checkout's editable install) are not run,
+    so ``dualarm_env`` comes from the wheel."""
+    running = [*site.getsitepackages(), sysconfig.get_paths()["purelib"]]
+    if site.ENABLE_USER_SITE:
+        running.append(site.getusersitepackages())
+    (target,) = (venv_dir / "lib").glob("python*/site-packages")
+    folders = [p for p in dict.fromkeys(running) if Path(p).is_dir()]
+    (target / "_running_site_packages.pth").write_text("".join(f"{p}\n" for p in folders))
+
+
 @pytest.fixture(scope="module")
 def installed(tmp_path_factory):
     """(venv bin folder, a working folder outside the repo, the environment to run in)."""
@@ -44,7 +60,8 @@ def installed(tmp_path_factory):
         env=os.environ.copy(),
     )
     (wheel,) = wheels.glob("dualarm_env-*.whl")
-    venv.create(base / "venv", system_site_packages=True, with_pip=True)
+    venv.create(base / "venv", with_pip=True)
+    _see_the_running_site_packages(base / "venv")
     bin_dir = base / "venv" / "bin"
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
     env.update(MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"), PATH=f"{bin_dir}{os.pathsep}{env['PATH']}")
