@@ -1,9 +1,5 @@
 """Benchmark scripted against learned policies on ``DualArmCarry-v0``: success, accuracy, smoothness, forces.
 
-(Over 600 lines for now: the command and its three studies (main table, constraint ablation,
-payload sweep) with the partial-results bookkeeping; the studies are to move out, as the
-episodes and the report already did.)
-
 Usage (from any directory, after ``pip install dualarm-env[train]``; ``python -m
 dualarm_env.benchmark`` and, in a clone, ``python train/benchmark.py`` work the same)::
 
@@ -89,21 +85,23 @@ Output (``--out``, default ``out/benchmark`` relative to the working directory, 
 ignores in a clone; ``--out results/benchmark`` from a clone's root refreshes the committed results):
 
 * ``summary.md`` (also printed): a header line (date, git commit, machine, episodes, task, seeds,
-  payload) and a table per policy: success count, success rate with its 95% Wilson interval
-  (:func:`wilson_interval`), grasp-break count, collision count (episodes with ``collided``), and
-  mean +- std (sample std, ddof 1) of every continuous metric over all episodes where it is
-  defined -- time to success over the successful ones -- except the jerk ratio, skewed (a hold or
-  a near-zero displacement inflates it), shown as median [90th percentile] (numpy's linear
-  interpolation) over the episodes where it is defined; ``(n=K)`` marks a metric defined in K
-  episodes when K differs from the episode count;
+  payload, wall time) and a table per policy: success count, success rate with its 95% Wilson
+  interval (:func:`wilson_interval`), grasp-break count, collision count (episodes with
+  ``collided``), and mean +- std (sample std, ddof 1) of every continuous metric over all
+  episodes where it is defined -- time to success over the successful ones -- then two skewed
+  metrics as median [90th percentile] (numpy's linear interpolation): the time to rest (the
+  ``time_to_success`` of the successful episodes: success is the bar at rest at the goal) and
+  the jerk ratio (a hold or a near-zero displacement inflates it; over the episodes where it is
+  defined); ``(n=K)`` marks a metric defined in K episodes when K differs from the episode count;
 * ``summary.csv`` (the same numbers, full precision: ``<metric>_mean``, ``_std``, ``_n``;
-  ``jerk_ratio_median``, ``_p90``, ``_n``), ``episodes.csv``;
+  ``time_to_rest_median``, ``_p90``, ``_n``; ``jerk_ratio_median``, ``_p90``, ``_n``),
+  ``episodes.csv``;
 * while the episodes run, ``episodes.partial.csv``: every episode finished so far, rewritten
   (atomically) after each finished chunk and removed once ``episodes.csv`` is written. A run
   that stops early (an error, Ctrl-C: exit code 130) leaves it, and says on stderr how many
-  episodes it holds; the other files in ``--out`` are then those of an earlier, complete run,
-  if any (the ablation and the payload sweep keep ``ablation_episodes.partial.csv`` and
-  ``payload_episodes.partial.csv`` the same way);
+  episodes it holds; the tables and plots, written last, are then those of an earlier,
+  complete run, if any (the ablation and the payload sweep keep ``ablation_episodes.partial.csv``
+  and ``payload_episodes.partial.csv`` the same way);
 * ``metrics.png``: bar charts per policy of the success rate (95% CI), final errors, RMS joint
   jerk, object LDLJ, action change and internal force (mean, +- std);
 * ``curves_<policy>.png``: the first seed's episode -- master-arm joint angles
@@ -143,6 +141,21 @@ payload inside them (the range's middle mass, CoM offset 0), the masses 0.2, 0.6
 says whether the payload lies in that policy's training ranges) and ``payload_episodes.csv``.
 ``--ablation`` and ``--payload-sweep`` may be combined; neither draws plots.
 
+The folder: a run that completes replaces every file its kind of run owns in ``--out``
+(:data:`OWNED_FILES`: a main run, with or without ``--frontier`` and plots, owns ``summary.*``,
+``episodes*.csv``, ``metrics.png``, ``curves_*.png``, ``frontier*.csv`` and ``time_jerk.*``; an
+ablation ``ablation*``; a payload sweep ``payload*``): it removes those it did not write again
+(the curves of a policy no longer benchmarked, the plots of an earlier run when this one has
+``--no-plots``, an earlier frontier), says so, and ends with ``wrote N files to <folder>``. Every
+other file in the folder is left alone, so ``--out results/benchmark`` refreshes the main run's
+files and keeps the ablation's and the payload sweep's.
+
+Progress and time: a progress bar over the episodes on stderr; ``drawing N plots ...`` before
+the plots (several seconds each) and ``drew N plots in T s`` after them; the tables are written
+last, so ``summary.md``'s header and the last line give one wall time, that of the whole run
+from reading the options to its last file (loading the policies, every episode, the plots; not
+Python's start-up and imports before it).
+
 Errors (:class:`BenchmarkError`, a ValueError; the command exits with ``error: ...``) are raised
 before any episode runs: an unknown policy name (listing the valid ones), a model that does not
 exist, cannot be loaded, or whose spaces do not match its env (naming both shapes), malformed
@@ -154,8 +167,12 @@ a path through a regular file, a folder where no file can be created (read-only,
 Parallelism: episodes are split into chunks of at most 10 per policy, run by a
 ``concurrent.futures.ProcessPoolExecutor`` of ``--workers`` processes (default ``os.cpu_count()``;
 ``spawn`` start method; each worker builds and caches its own env and policy per policy, with
-``torch.set_num_threads(1)``), with a tqdm progress bar over completed episodes. ``--workers 1``
-runs in this process. Results do not depend on the number of workers.
+``torch.set_num_threads(1)``), with a tqdm progress bar over completed episodes, redrawn after
+each finished chunk (its 100% line once). ``--workers 1`` runs in this process. Results do not
+depend on the number of workers. Ctrl-C in a terminal reaches the command and its workers: a
+worker running a chunk stops it, one waiting for a chunk ignores the signal and exits with the
+pool, so the command reports what had finished (see ``episodes.partial.csv``) without a worker's
+traceback.
 
 In-process use: :func:`main` (``argv`` list; returns a dict with the summary rows, the episode
 records, the output files and the wall time); :func:`cli` is the ``dualarm-benchmark`` command
@@ -164,6 +181,10 @@ records, the output files and the wall time); :func:`cli` is the ``dualarm-bench
 :mod:`dualarm_env.benchmark_report` (statistics, CSV, Markdown, plots). It never imports the
 trainer (:mod:`dualarm_env.train`).
 """
+
+# Over 800 lines for now: the command and its three studies (main table, constraint ablation,
+# payload sweep) with the output-folder bookkeeping; the studies are to move out, as the
+# episodes and the report already did.
 
 from __future__ import annotations
 
@@ -239,17 +260,68 @@ DEFAULT_OUT = Path("out") / "benchmark"  # relative to the working directory (gi
 PROG = "dualarm-benchmark"
 FRONTIER_DURATIONS = "0.6,0.8,1.0,1.25,1.5,2.0,2.5"  # [s]
 FRONTIER_PLANNERS = ("cartesian", "joint")
+#: What the one wall time a run reports (summary.md's header, the last line) covers.
+WALL_TIME_COVERS = "from reading the options to the last file"
+#: The files each kind of run owns in --out (glob patterns). A run that completes replaces all of
+#: its kind's: those it did not write again (a policy no longer benchmarked, the plots of an
+#: earlier run when this one has --no-plots, an earlier --frontier) are removed. Nothing else in
+#: the folder is touched: a main run keeps an ablation's files, and the other way round.
+OWNED_FILES: dict[str, tuple[str, ...]] = {
+    "main": (
+        "summary.md",
+        "summary.csv",
+        "episodes.csv",
+        "episodes.partial.csv",
+        "metrics.png",
+        "curves_*.png",
+        "frontier.csv",
+        "frontier_episodes.csv",
+        "frontier_episodes.partial.csv",
+        "time_jerk.md",
+        "time_jerk.png",
+    ),
+    "ablation": ("ablation.md", "ablation.csv", "ablation_episodes.csv", "ablation_episodes.partial.csv"),
+    "payload": ("payload.md", "payload.csv", "payload_episodes.csv", "payload_episodes.partial.csv"),
+}
 
 
 # ---------------------------------------------------------------------------------------------
 # Command line
 # ---------------------------------------------------------------------------------------------
+DESCRIPTION = """\
+Benchmark scripted against learned policies on DualArmCarry-v0: success, accuracy, smoothness
+and internal forces, on the same held-out episodes for every policy."""
+#: The end of --help: plain text for users (the module docstring is the developer's reference).
+EPILOG = f"""\
+examples:
+  {PROG}                      every policy, 100 episodes each, into out/benchmark
+  {PROG} --policies sac_master_lowpass,joint --episodes 20 --task hard
+  {PROG} --policies joint,runs/my_run/model.zip --mass 0.45 --com-offset 0 0.01 0
+  {PROG} --ablation           the constraint projection on and off
+  {PROG} --payload-sweep      held-out payload masses and centre-of-mass offsets
+  {PROG} --frontier           also the planners at fixed durations: the time-jerk trade-off
+  {PROG} --out results/benchmark   in a clone: refresh the committed results
+
+policies: joint (quintic in joint space), cartesian (quintic on the bar's pose), random, a
+shipped learned policy by name, a planner with a fixed or scaled duration (cartesian@1.2s,
+cartesian@x0.8), or your own SB3 model: a .zip or a run folder of dualarm-train or
+rl-baselines3-zoo. Every policy gets the same episodes: episode i is seeded with
+{SEED_BASE} + i (--seed-base).
+
+output: summary.md (also printed) and summary.csv, one row per policy: successes, success
+rate with its 95% Wilson interval, grasp breaks, collisions, the mean and std of each metric,
+the median and 90th percentile of the time to rest (successful episodes) and of the jerk
+ratio; episodes.csv, one row per episode; metrics.png and curves_<policy>.png. A run replaces
+the files an earlier run of the same kind left in the folder (main run: summary, episodes,
+metrics, curves, frontier and time_jerk files; --ablation: ablation*; --payload-sweep:
+payload*) and leaves every other file alone. Ctrl-C stops the run (exit code 130) and keeps
+the episodes finished so far in episodes.partial.csv.
+"""
+
+
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
-        prog=PROG,
-        description=__doc__.split("\n")[0],
-        epilog="\n\n".join(__doc__.split("\n\n")[1:3]),
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        prog=PROG, description=DESCRIPTION, epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     ap.add_argument(
         "--policies",
@@ -287,11 +359,11 @@ def _parser() -> argparse.ArgumentParser:
         type=Path,
         default=DEFAULT_OUT,
         help=f"output folder (default: {DEFAULT_OUT}, relative to the working directory; "
-        "git ignores it in a clone). From a clone's root, --out results/benchmark refreshes "
-        "the committed results",
+        "git ignores it in a clone); a run replaces the files an earlier run of its kind left there. "
+        "From a clone's root, --out results/benchmark refreshes the committed results",
     )
     ap.add_argument(
-        "--workers", type=int, default=None, help="worker processes (default: os.cpu_count(); 1 = in-process)"
+        "--workers", type=int, default=None, help="worker processes (default: the number of CPUs; 1 = in-process)"
     )
     ap.add_argument(
         "--frontier",
@@ -387,10 +459,33 @@ def _policy_names(opts, notes: list[str]) -> list[str]:
     return ["joint", "cartesian", *shipped, "random"]
 
 
-def _run_benchmark(
-    specs: list[dict], seeds: list[int], opts, out: Path, result: dict, com_warning: str | None, t0: float
+def _run_main(
+    specs: list[dict],
+    frontier_specs: list[dict],
+    seeds: list[int],
+    opts,
+    out: Path,
+    result: dict,
+    com_warning: str | None,
+    t0: float,
 ) -> None:
-    """The main run: every policy on every seed; summary.md/.csv, episodes.csv, plots."""
+    """The main run (and ``--frontier``): every episode, then the plots, then the tables.
+
+    The tables come last so that their header's wall time, ``result["wall_time_s"]``, is the
+    whole run's (the one the last line prints too).
+    """
+    rows, traces = _run_benchmark(specs, seeds, opts, out, result)
+    frontier_rows = _run_frontier(frontier_specs, seeds, opts, out, result) if opts.frontier else None
+    if not opts.no_plots:
+        _draw_plots(specs, rows, traces, frontier_rows, out, result)
+    result["wall_time_s"] = time.time() - t0
+    _write_summary(rows, seeds, opts, out, result, com_warning)
+    if frontier_rows is not None:
+        _write_frontier(frontier_rows, seeds, opts, out, result)
+
+
+def _run_benchmark(specs: list[dict], seeds: list[int], opts, out: Path, result: dict) -> tuple[list[dict], dict]:
+    """Every policy on every seed (episodes.csv); returns (summary rows, {policy key: trace})."""
     for s in specs:
         s["payload"] = _fixed_payload(opts)
     records, traces, episodes_csv = _run_kept(
@@ -404,35 +499,57 @@ def _run_benchmark(
         )
         for s in specs
     ]
-    lead = [("policy", "policy"), ("action_mode", "action mode")]
-    wall = time.time() - t0
+    result.update(summary=rows, episodes=records)
+    result["files"].append(episodes_csv)
+    return rows, traces
+
+
+SUMMARY_LEAD = [("policy", "policy"), ("action_mode", "action mode")]
+
+
+def _write_summary(rows: list[dict], seeds: list[int], opts, out: Path, result: dict, com_warning: str | None) -> None:
+    """summary.md (printed) and summary.csv; the header gives the run's wall time."""
+    wall = f"; wall time {result['wall_time_s']:.1f} s with {opts.workers} worker(s), {WALL_TIME_COVERS}"
     text = "\n".join(
         [
-            _header(opts, seeds, f"; wall time {wall:.1f} s with {opts.workers} worker(s)"),
+            _header(opts, seeds, wall),
             "",
             *([f"**Warning**: {com_warning}", ""] if com_warning else []),
-            markdown_table(rows, lead),
+            markdown_table(rows, SUMMARY_LEAD),
             "",
         ]
     )
     print(text)
-    files = [episodes_csv, atomic_write_text(out / "summary.md", text)]
-    files.append(write_csv(out / "summary.csv", rows, summary_fields([k for k, _ in lead])))
-    if not opts.no_plots:
-        files.append(plot_metrics(rows, out / "metrics.png"))
-        for s in specs:
-            if s["key"] in traces:
-                files.append(plot_curves(s["name"], traces[s["key"]], out / f"curves_{_safe_name(s['name'])}.png"))
-    result.update(summary=rows, episodes=records)
-    result["files"] += files
+    result["files"].append(atomic_write_text(out / "summary.md", text))
+    result["files"].append(write_csv(out / "summary.csv", rows, summary_fields([k for k, _ in SUMMARY_LEAD])))
+
+
+def _draw_plots(
+    specs: list[dict], rows: list[dict], traces: dict, frontier_rows: list[dict] | None, out: Path, result: dict
+) -> None:
+    """metrics.png, curves_<policy>.png and (--frontier) time_jerk.png; announced, then timed."""
+    jobs: list[tuple[str, Any]] = [("metrics.png", lambda path: plot_metrics(rows, path))]
+    for s in specs:
+        if s["key"] in traces:
+            name, trace = s["name"], traces[s["key"]]
+            jobs.append((f"curves_{_safe_name(name)}.png", lambda path, n=name, t=trace: plot_curves(n, t, path)))
+    if frontier_rows is not None:
+        main_records = result["episodes"] or []
+        jobs.append(("time_jerk.png", lambda path: plot_time_jerk(main_records, frontier_rows, path)))
+    print(f"drawing {len(jobs)} plots ({', '.join(name for name, _ in jobs)}) ...", flush=True)
+    t = time.time()
+    for name, draw in jobs:
+        result["files"].append(draw(out / name))
+    print(f"drew {len(jobs)} plots in {time.time() - t:.1f} s", flush=True)
 
 
 def main(argv: list[str] | None = None) -> dict:
     """Run the benchmark from command-line arguments; return a dict (see the module docstring).
 
-    Keys: ``out`` (folder), ``files`` (written paths), ``summary`` (per-policy rows, also
-    ``summary.csv``), ``episodes`` (records), ``ablation`` / ``payload`` / ``frontier`` (rows or None),
-    ``notes`` (printed notes), ``wall_time_s``. Raises :class:`BenchmarkError` for bad input.
+    Keys: ``out`` (folder), ``files`` (written paths), ``removed`` (paths of an earlier run's files
+    this run removed), ``summary`` (per-policy rows, also ``summary.csv``), ``episodes`` (records),
+    ``ablation`` / ``payload`` / ``frontier`` (rows or None), ``notes`` (printed notes),
+    ``wall_time_s``. Raises :class:`BenchmarkError` for bad input.
     """
     t0 = time.time()
     opts = parse_args(sys.argv[1:] if argv is None else list(argv))
@@ -460,6 +577,7 @@ def main(argv: list[str] | None = None) -> dict:
     result: dict[str, Any] = {
         "out": out,
         "files": [],
+        "removed": [],
         "summary": None,
         "episodes": None,
         "ablation": None,
@@ -472,11 +590,10 @@ def main(argv: list[str] | None = None) -> dict:
     if opts.payload_sweep:
         _run_payload_sweep(specs, seeds, opts, out, result)
     if not (opts.ablation or opts.payload_sweep):
-        _run_benchmark(specs, seeds, opts, out, result, com_warning, t0)
-    if opts.frontier:
-        _run_frontier(frontier_specs, seeds, opts, out, result)
-    result["wall_time_s"] = time.time() - t0
-    print(f"Wrote {', '.join(str(p) for p in result['files'])} ({result['wall_time_s']:.1f} s)", flush=True)
+        _run_main(specs, frontier_specs, seeds, opts, out, result, com_warning, t0)
+    else:
+        result["wall_time_s"] = time.time() - t0
+    _finish(out, _run_kinds(opts), result)
     return result
 
 
@@ -513,6 +630,39 @@ def _output_names(opts, specs: list[dict]) -> list[str]:
             names += ["frontier.csv", "frontier_episodes.csv", "frontier_episodes.partial.csv", "time_jerk.md"]
             names += [] if opts.no_plots else ["time_jerk.png"]
     return names
+
+
+def _run_kinds(opts) -> list[str]:
+    """The kinds of run (:data:`OWNED_FILES` keys) the options ask for."""
+    kinds = (["ablation"] if opts.ablation else []) + (["payload"] if opts.payload_sweep else [])
+    return kinds or ["main"]
+
+
+def _stale_files(out: Path, kinds: list[str], written: list[Path]) -> list[Path]:
+    """Files in ``out`` that the ``kinds`` of run own and this run did not write (never a folder)."""
+    keep = {Path(p).name for p in written}
+    found = {path for kind in kinds for pattern in OWNED_FILES[kind] for path in out.glob(pattern)}
+    return sorted(path for path in found if path.name not in keep and not path.is_dir())
+
+
+def _finish(out: Path, kinds: list[str], result: dict) -> None:
+    """Remove what an earlier run of these kinds left and this one did not replace; say where it wrote."""
+    for path in _stale_files(out, kinds, result["files"]):
+        try:
+            path.unlink()
+        except OSError as exc:
+            print(f"warning: cannot remove {path}, left by an earlier run: {exc.strerror or exc}", flush=True)
+        else:
+            result["removed"].append(path)
+    if result["removed"]:
+        names = ", ".join(p.name for p in result["removed"])
+        print(f"removed {len(result['removed'])} file(s) an earlier run had left in {out}: {names}", flush=True)
+    names = ", ".join(Path(p).name for p in result["files"])
+    print(
+        f"wrote {len(result['files'])} files to {out}: {names}; "
+        f"wall time {result['wall_time_s']:.1f} s, {WALL_TIME_COVERS}",
+        flush=True,
+    )
 
 
 def _check_outputs(out: Path, names: list[str]) -> None:
@@ -580,13 +730,21 @@ def _frontier_specs(opts, base_kwargs: dict) -> list[dict]:
     return specs
 
 
-def _run_frontier(specs: list[dict], seeds: list[int], opts, out: Path, result: dict) -> None:
-    """The planners at every duration on the main run's seeds: frontier*.csv, time_jerk.md/.png."""
+def _run_frontier(specs: list[dict], seeds: list[int], opts, out: Path, result: dict) -> list[dict]:
+    """The planners at every duration on the main run's seeds (frontier_episodes.csv); returns their rows."""
     for s in specs:
         s["payload"] = _fixed_payload(opts)
     fields = ("policy", "planner", "duration", *EPISODE_FIELDS[1:])
     records, _, episodes_csv = _run_kept(specs, seeds, opts.workers, out, "frontier_episodes", fields, desc="frontier")
     rows = [time_jerk_row([r for r in records if r["policy"] == s["name"]], **s["labels"]) for s in specs]
+    result["files"].append(episodes_csv)
+    result["frontier"] = rows
+    result["frontier_episodes"] = records
+    return rows
+
+
+def _write_frontier(rows: list[dict], seeds: list[int], opts, out: Path, result: dict) -> None:
+    """frontier.csv and time_jerk.md (printed): the planners' rows, then the main run's policies'."""
     main_records = result["episodes"] or []
     policies = list(dict.fromkeys(r["policy"] for r in main_records))
     main_rows = [time_jerk_row([r for r in main_records if r["policy"] == p], planner=p) for p in policies]
@@ -604,13 +762,8 @@ def _run_frontier(specs: list[dict], seeds: list[int], opts, out: Path, result: 
         ]
     )
     print(text)
-    files = [episodes_csv, write_csv(out / "frontier.csv", rows, FRONTIER_FIELDS)]
-    files.append(atomic_write_text(out / "time_jerk.md", text))
-    if not opts.no_plots:
-        files.append(plot_time_jerk(main_records, rows, out / "time_jerk.png"))
-    result["files"] += files
-    result["frontier"] = rows
-    result["frontier_episodes"] = records
+    result["files"].append(write_csv(out / "frontier.csv", rows, FRONTIER_FIELDS))
+    result["files"].append(atomic_write_text(out / "time_jerk.md", text))
 
 
 # ---------------------------------------------------------------------------------------------

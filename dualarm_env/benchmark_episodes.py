@@ -13,6 +13,7 @@ import math
 import multiprocessing
 import os
 import re
+import signal
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -40,9 +41,11 @@ __all__ = [
     "ENV_ID",
     "SCRIPTED",
     "BenchmarkError",
+    "build_policy",
     "env_defaults",
     "make_env",
     "payload_options",
+    "progress_bar",
     "resolve_policies",
     "run_episode",
     "run_jobs",
@@ -80,7 +83,7 @@ def make_env(env_kwargs: dict, time_limit: int) -> gym.Env:
 _CACHE: dict[str, tuple[gym.Env, Any]] = {}  # per process: policy key -> (env, policy)
 
 
-def _build(spec: dict):
+def build_policy(spec: dict):
     """(env, policy) for a policy spec; policy None for ``random`` (one RandomPolicy per episode).
 
     A scripted spec with a ``duration`` [s] (not None) builds ``cls(env, duration=duration)``: a
@@ -228,7 +231,7 @@ def run_episode(env: gym.Env, policy, seed: int, options: dict | None = None, ke
 def _run_chunk(spec: dict, seeds: list[int], trace_seed: int | None) -> tuple[list[dict], dict | None]:
     """Worker task: one policy spec, a chunk of seeds. Returns (records, trace of trace_seed or None)."""
     if spec["key"] not in _CACHE:
-        _CACHE[spec["key"]] = _build(spec)
+        _CACHE[spec["key"]] = build_policy(spec)
     env, policy = _CACHE[spec["key"]]
     records, trace = [], None
     for seed in seeds:
@@ -243,6 +246,22 @@ def _run_chunk(spec: dict, seeds: list[int], trace_seed: int | None) -> tuple[li
 def _worker_init() -> None:
     os.environ["OMP_NUM_THREADS"] = "1"
     os.environ["MKL_NUM_THREADS"] = "1"
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # between chunks: see _worker_chunk
+
+
+def _worker_chunk(spec: dict, seeds: list[int], trace_seed: int | None) -> tuple[list[dict], dict | None]:
+    """:func:`_run_chunk` in a worker process, which Ctrl-C stops while it runs a chunk.
+
+    A Ctrl-C in a terminal reaches the command and its workers. A worker running a chunk stops it
+    (the KeyboardInterrupt goes back to the command as the chunk's result); a worker waiting for
+    its next chunk ignores it, instead of dying with a traceback, and exits when the command
+    shuts the pool down.
+    """
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        return _run_chunk(spec, seeds, trace_seed)
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def run_jobs(
@@ -276,7 +295,7 @@ def run_jobs(
         if on_progress is not None:
             on_progress(ordered())
 
-    bar = _progress(len(specs) * len(seeds), desc)
+    bar = progress_bar(len(specs) * len(seeds), desc)
     try:
         if workers == 1:
             for spec, chunk_seeds, ts in tasks:
@@ -286,7 +305,7 @@ def run_jobs(
             with cf.ProcessPoolExecutor(
                 max_workers=min(workers, len(tasks)), mp_context=ctx, initializer=_worker_init
             ) as pool:
-                futures = {pool.submit(_run_chunk, *t): t for t in tasks}
+                futures = {pool.submit(_worker_chunk, *t): t for t in tasks}
                 try:
                     for fut in cf.as_completed(futures):
                         spec, chunk_seeds, _ = futures[fut]
@@ -311,12 +330,37 @@ class _NoBar:
         pass
 
 
-def _progress(total: int, desc: str):
-    try:
+class _Bar:
+    """A tqdm bar over the episodes, redrawn after every finished chunk, whose 100% line is written once.
+
+    tqdm draws the bar on an update and again when closed; on a terminal the second drawing
+    overwrites the first, in a log both stay. So the update that completes the total only
+    counts, and :meth:`close` draws the final line (with the run's overall rate).
+    """
+
+    def __init__(self, total: int, desc: str):
         from tqdm import tqdm
+
+        self.bar = tqdm(
+            total=total, desc=desc, unit="ep", file=sys.stderr, dynamic_ncols=True, mininterval=0, miniters=1
+        )
+
+    def update(self, n: int) -> None:
+        if self.bar.total is not None and self.bar.n + n >= self.bar.total:
+            self.bar.n += n  # counted, not drawn: close() draws it
+        else:
+            self.bar.update(n)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def progress_bar(total: int, desc: str) -> _Bar | _NoBar:
+    try:
+        import tqdm  # noqa: F401
     except ImportError:
         return _NoBar()
-    return tqdm(total=total, desc=desc, unit="ep", file=sys.stderr, dynamic_ncols=True)
+    return _Bar(total, desc)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -83,8 +83,18 @@ METRICS: tuple[tuple[str, str], ...] = (
     ("joint_energy", "joint energy [rad^2/s]"),
     ("return", "return"),
 )
-#: Skewed metrics summarised as median and 90th percentile: (key, Markdown header).
-QUANTILE_METRICS: tuple[tuple[str, str], ...] = (("jerk_ratio", "jerk ratio median [p90]"),)
+#: Skewed metrics summarised as median and 90th percentile: (key, Markdown header). The time to
+#: rest is the episode's ``time_to_success`` (success: the bar at rest at the goal), over the
+#: successful episodes, as the time to success's mean; the jerk ratio over the episodes where it
+#: is defined.
+QUANTILE_METRICS: tuple[tuple[str, str], ...] = (
+    ("time_to_rest", "time to rest [s] median [p90]"),
+    ("jerk_ratio", "jerk ratio median [p90]"),
+)
+#: Summary keys read from another episode field (the rest read their own).
+_SOURCE = {"time_to_rest": "time_to_success"}
+#: Summary keys taken over the successful episodes only (the rest: over every episode).
+_OVER_SUCCESSES = ("time_to_success", "time_to_rest")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -138,11 +148,13 @@ def summarize(records: list[dict], **extra) -> dict:
         grasp_breaks=sum(bool(r["grasp_broken"]) for r in records),
         collisions=sum(bool(r.get("collided")) for r in records),
     )
+    successes = [r for r in records if r["success"]]
     for key, _ in METRICS:
-        src = [r for r in records if r["success"]] if key == "time_to_success" else records
+        src = successes if key in _OVER_SUCCESSES else records
         row[f"{key}_mean"], row[f"{key}_std"], row[f"{key}_n"] = _mean_std(r[key] for r in src)
     for key, _ in QUANTILE_METRICS:
-        row[f"{key}_median"], row[f"{key}_p90"], row[f"{key}_n"] = _median_p90(r.get(key) for r in records)
+        src, field = (successes if key in _OVER_SUCCESSES else records), _SOURCE.get(key, key)
+        row[f"{key}_median"], row[f"{key}_p90"], row[f"{key}_n"] = _median_p90(r.get(field) for r in src)
     return row
 
 

@@ -67,7 +67,7 @@ import gymnasium as gym
 import numpy as np
 
 from . import learned
-from .benchmark_episodes import SCRIPTED, BenchmarkError, _build, env_defaults, payload_options, run_episode
+from .benchmark_episodes import SCRIPTED, BenchmarkError, build_policy, env_defaults, payload_options, run_episode
 from .benchmark_episodes import resolve_policies as _resolve_policies
 from .exceptions import DualArmError, InvalidInput
 from .io import atomic_write_bytes, ensure_writable
@@ -171,7 +171,7 @@ def _open_spec(spec: dict, camera: str, width: int, height: int) -> PolicyEnv:
     )
     spec["env_kwargs"]["camera_name"] = camera
     try:
-        env, policy = _build(spec)
+        env, policy = build_policy(spec)
     except InvalidInput as exc:  # an unknown camera, a bad size
         raise VideoError(f"policy {spec['name']!r}: cannot build its rendering env: {exc}") from exc
     return PolicyEnv(name=spec["name"], spec=spec, env=env, policy=policy)

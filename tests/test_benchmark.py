@@ -146,6 +146,16 @@ def test_summary_matches_episodes_and_markdown(small_run):
             assert_close(text, s[key])
         assert int(cell["grasp breaks"]) == int(s["grasp_breaks"])
         assert int(cell["collisions"]) == int(s["collisions"]) == sum(r["collided"] == "True" for r in eps)
+        times = [float(r["time_to_success"]) for r in eps if r["success"] == "True"]
+        assert int(s["time_to_rest_n"]) == len(times) == succ
+        if times:
+            assert float(s["time_to_rest_median"]) == pytest.approx(np.median(times))
+            assert float(s["time_to_rest_p90"]) == pytest.approx(np.percentile(times, 90))
+            med, p90 = FLOAT.findall(cell["time to rest [s] median [p90]"])
+            assert_close(med, s["time_to_rest_median"])
+            assert_close(p90, s["time_to_rest_p90"])
+        else:
+            assert s["time_to_rest_median"] == "" and cell["time to rest [s] median [p90]"] == "-"
         ratios = [float(r["jerk_ratio"]) for r in eps if r["jerk_ratio"] != ""]
         assert int(s["jerk_ratio_n"]) == len(ratios) == 3
         assert float(s["jerk_ratio_median"]) == pytest.approx(np.median(ratios))
@@ -178,6 +188,44 @@ def test_header(small_run):
         "wall time",
     ):
         assert part in head, (part, head)
+
+
+def test_one_wall_time_and_the_plots_announced(small_run):
+    # the header and the last line give the same duration; the plots are announced, then timed
+    out, stdout = small_run
+    head = (out / "summary.md").read_text().splitlines()[0]
+    (header_time,) = re.findall(
+        r"wall time (\d+\.\d) s with 2 worker\(s\), from reading the options to the last file", head
+    )
+    lines = stdout.splitlines()
+    assert re.fullmatch(
+        rf"wrote 6 files to {re.escape(str(out))}: .*; wall time {header_time} s, from reading the options "
+        "to the last file",
+        lines[-1],
+    ), lines[-1]
+    assert "wall time" not in "\n".join(lines[:-1]).replace(head, "")  # no other duration of the run
+    announce = lines.index("drawing 3 plots (metrics.png, curves_joint.png, curves_random.png) ...")
+    drew = [i for i, ln in enumerate(lines) if re.fullmatch(r"drew 3 plots in \d+\.\d s", ln)]
+    assert drew and announce < drew[0] < lines.index(head)  # the tables (and their time) after the plots
+
+
+def test_the_progress_bar_writes_its_last_line_once(monkeypatch, capsys):
+    # 2 chunks of 3 episodes (one worker): the bar is drawn at 0 and 3 episodes, and once at 6
+    # (100%), though the update to 6 came later than tqdm's minimum interval (0.1 s) after the
+    # one before, which made tqdm draw it, then draw it again when closed
+    pytest.importorskip("tqdm")
+
+    def chunk(spec, seeds, trace_seed):
+        time.sleep(0.15)  # at least this long
+        return [{"policy": spec["name"], "seed": s} for s in seeds], None
+
+    monkeypatch.setattr(benchmark_episodes, "_run_chunk", chunk)
+    records, _ = benchmark_episodes.run_jobs([{"key": "p", "name": "p"}], list(range(6)), workers=1)
+    assert [r["seed"] for r in records] == list(range(6))
+    lines = [ln for ln in re.split(r"[\r\n]", capsys.readouterr().err) if ln.strip()]
+    shown = [re.search(r"\| (\d)/6 \[", ln).group(1) for ln in lines]
+    assert shown == ["0", "3", "6"], lines
+    assert "100%" in lines[-1]
 
 
 def test_in_process_single_worker_gives_the_same_episodes(small_run, tmp_path):
@@ -271,6 +319,51 @@ def test_a_folder_where_a_result_file_goes_fails_before_running(tmp_path, monkey
         B.main(["--policies", "joint", "--episodes", "1", "--out", str(tmp_path / "plots")])
 
 
+def test_a_run_replaces_what_an_earlier_run_of_its_kind_left(tmp_path, capsys):
+    # an earlier main run's plots and frontier (a run without --no-plots and with --frontier, of
+    # another policy) go; an ablation's, a payload sweep's and the user's files stay
+    out = tmp_path / "out"
+    out.mkdir()
+    stale = ["curves_gone.png", "frontier.csv", "frontier_episodes.partial.csv", "metrics.png", "time_jerk.md"]
+    foreign = ["ablation.md", "payload_episodes.csv", "notes.txt", "curves.png", "my_curves_x.png", "summary.md.bak"]
+    for name in stale + foreign:
+        (out / name).write_text("earlier")
+    (out / "curves_folder.png").mkdir()  # a folder is never the benchmark's
+    (out / "summary.md").symlink_to(out / "notes.txt")  # replaced by the new file, its target kept
+    res = B.main(["--policies", "joint", "--episodes", "1", "--workers", "1", "--no-plots", "--out", str(out)])
+    written = ["episodes.csv", "summary.md", "summary.csv"]
+    assert [p.name for p in res["files"]] == written
+    assert sorted(p.name for p in res["removed"]) == stale
+    assert sorted(p.name for p in out.iterdir()) == sorted([*written, *foreign, "curves_folder.png"])
+    assert all((out / name).read_text() == "earlier" for name in foreign)
+    assert not (out / "summary.md").is_symlink()
+    printed = capsys.readouterr().out.splitlines()
+    assert not [ln for ln in printed if ln.startswith("warning")]  # nothing it tried to remove and could not
+    assert f"removed 5 file(s) an earlier run had left in {out}: {', '.join(stale)}" in printed
+    assert printed[-1].startswith(f"wrote 3 files to {out}: {', '.join(written)}; wall time ")
+    # an ablation replaces its own files only: the main run's stay
+    res = B.main(["--ablation", "--policies", "joint", "--episodes", "1", "--workers", "1", "--out", str(out)])
+    assert res["removed"] == [] and (out / "ablation.md").read_text() != "earlier"
+    assert all((out / name).is_file() for name in [*written, "payload_episodes.csv", "notes.txt"])
+    assert capsys.readouterr().out.splitlines()[-1].startswith(f"wrote 3 files to {out}: ")
+
+
+@pytest.mark.parametrize(
+    "options",
+    [[], ["--no-plots"], ["--frontier"], ["--ablation"], ["--payload-sweep"], ["--ablation", "--payload-sweep"]],
+)
+def test_every_file_a_run_writes_is_owned_by_its_kind(options):
+    # else a later run of that kind would leave it beside files it does not belong to
+    from fnmatch import fnmatch
+
+    opts = B.parse_args(options)
+    owned = [pat for kind in B._run_kinds(opts) for pat in B.OWNED_FILES[kind]]
+    names = B._output_names(opts, [{"name": "sac x"}, {"name": "joint"}])
+    assert names and all(any(fnmatch(n, pat) for pat in owned) for n in names), (names, owned)
+    others = [pat for kind, pats in B.OWNED_FILES.items() if kind not in B._run_kinds(opts) for pat in pats]
+    assert not any(fnmatch(n, pat) for n in names for pat in others)
+
+
 def test_cli_names_an_out_under_a_file_without_a_traceback(tmp_path):
     (tmp_path / "taken").write_text("")
     r = run_cli(["--policies", "joint", "--episodes", "1", "--out", str(tmp_path / "taken" / "out")], cwd=tmp_path)
@@ -313,33 +406,88 @@ def test_finished_episodes_are_on_disk_when_a_run_stops(exc, tmp_path, monkeypat
     assert f"2 of 4 episodes had finished; they are in {out / 'episodes.partial.csv'}" in err
 
 
+#: Loaded at start-up (``sitecustomize`` on PYTHONPATH) by the command of the Ctrl-C test and by
+#: each of its worker processes: the episodes of seed ``HOLD`` and later never end, so the chunk
+#: that holds them stays unfinished, whatever the machine's load, until the run is stopped.
+HOLD_HOOK = """
+import time
+
+import dualarm_env.benchmark_episodes as episodes
+
+HOLD, real = {hold}, episodes.run_episode
+
+
+def run_episode(env, policy, seed, *args, **kwargs):
+    if seed >= HOLD:
+        deadline = time.monotonic() + 300  # a guard against a test that never stops the run
+        while time.monotonic() < deadline:
+            time.sleep(0.01)
+        raise RuntimeError("the held episode was never stopped")
+    return real(env, policy, seed, *args, **kwargs)
+
+
+episodes.run_episode = run_episode
+"""
+
+
 def test_ctrl_c_keeps_the_finished_chunks_of_worker_processes(tmp_path):
-    # a real SIGINT to the command while two worker processes run chunks of 5 episodes
-    out = tmp_path / "out"
+    # Ctrl-C as a terminal sends it (SIGINT to the command and its two worker processes) while
+    # the last of 4 chunks of 5 episodes cannot finish: it waits for a state, not for a clock
+    out, hook = tmp_path / "out", tmp_path / "hook"
+    hook.mkdir()
+    (hook / "sitecustomize.py").write_text(HOLD_HOOK.format(hold=B.SEED_BASE + 15))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(hook), *filter(None, [os.environ.get("PYTHONPATH")])]))
     args = ["--policies", "random", "--episodes", "20", "--workers", "2", "--no-plots", "--out", str(out)]
     proc = subprocess.Popen(
         [sys.executable, "-m", "dualarm_env.benchmark", *args],
         cwd=tmp_path,
+        env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        start_new_session=True,  # its own process group, as a shell gives a command
     )
     partial = out / "episodes.partial.csv"
-    deadline = time.monotonic() + 120  # a guard against a hang, not a timing
-    while not partial.exists() and proc.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.05)
-    proc.send_signal(signal.SIGINT)
-    stdout, stderr = proc.communicate(timeout=120)
+    deadline = time.monotonic() + 300  # a guard against a hang, not a timing
+    try:
+        while proc.poll() is None and time.monotonic() < deadline:
+            if partial.exists() and len(read_csv(partial)) == 15:  # the 3 chunks that can finish
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None, "the run ended before it was interrupted"
+        os.killpg(proc.pid, signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
     assert proc.returncode == 130, stdout + stderr
-    assert "interrupted" in stderr and "Traceback" not in stderr
+    assert "interrupted" in stderr and "Traceback" not in stderr, stderr
     rows = read_csv(partial)
-    n = len(rows)
-    assert 5 <= n < 20 and n % 5 == 0  # whole chunks of 5 episodes (20 / (2 x 2 workers))
-    assert f"{n} of 20 episodes had finished" in stderr
-    seeds = sorted(int(r["seed"]) for r in rows)
-    assert len(set(seeds)) == n and all(B.SEED_BASE <= s < B.SEED_BASE + 20 for s in seeds)
+    assert sorted(int(r["seed"]) for r in rows) == [B.SEED_BASE + i for i in range(15)]
+    assert "15 of 20 episodes had finished" in stderr
     assert all(r["success"] == "False" and r["steps"] == "250" for r in rows)
     assert not (out / "episodes.csv").exists()
+
+
+def test_a_worker_takes_ctrl_c_only_while_it_runs_a_chunk():
+    # a worker waiting for a chunk ignores SIGINT (else it dies with a traceback at Ctrl-C); one
+    # running a chunk raises KeyboardInterrupt, which stops the chunk (in a subprocess: it sets
+    # the process's handlers)
+    code = """if True:
+        import signal
+        from dualarm_env import benchmark_episodes as E
+
+        seen = []
+        E._run_chunk = lambda *args: seen.append(signal.getsignal(signal.SIGINT)) or ([], None)
+        E._worker_init()
+        before = signal.getsignal(signal.SIGINT)
+        E._worker_chunk({}, [], None)
+        assert (before, seen, signal.getsignal(signal.SIGINT)) == (
+            signal.SIG_IGN, [signal.default_int_handler], signal.SIG_IGN
+        ), (before, seen, signal.getsignal(signal.SIGINT))
+    """
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
 
 
 def test_cli_reports_errors_without_a_traceback(tmp_path, capsys):
@@ -365,6 +513,17 @@ def test_shipped_policy_by_name_from_anywhere_without_the_trainer(tmp_path):
     rows = read_csv(tmp_path / "out" / "benchmark" / "summary.csv")
     assert [row["policy"] for row in rows] == ["sac_master_lowpass", "joint"]
     assert rows[0]["successes"] == "1" and rows[0]["grasp_breaks"] == "0"
+
+
+def test_help_is_plain_text_for_users(capsys):
+    assert B.cli(["--help"]) == 0
+    text = capsys.readouterr().out
+    # no reStructuredText (``literal``, :func:`x`, a literal block's "::") and no developer notes
+    for markup in (r"``", r":[a-z]+:`", r"::\s*$", r"(?i)for now", r"\b_[a-z]"):
+        assert not re.search(markup, text, re.MULTILINE), (markup, text)
+    assert text.count("dualarm-benchmark --") >= 5  # usage examples
+    for part in ("summary.md", "episodes.partial.csv", "leaves every other file alone", "median"):
+        assert part in text, part
 
 
 def test_launcher_is_thin_and_runs_from_anywhere(tmp_path):
@@ -768,7 +927,7 @@ def test_a_scaled_planner_is_the_residual_policies_base():
     opts = argparse.Namespace(action_mode=None)
     (spec,) = benchmark_episodes.resolve_policies(["cartesian@x0.8"], opts, {})
     assert (spec["duration_scale"], spec["duration"], spec["env_kwargs"]["action_mode"]) == (0.8, None, "object")
-    env, policy = benchmark_episodes._build(spec)
+    env, policy = benchmark_episodes.build_policy(spec)
     assert policy.duration_scale == 0.8
     rec, _ = B.run_episode(env, policy, B.SEED_BASE)
     # the residual env's zero action is this planner: the same episode

@@ -12,7 +12,7 @@ import pytest
 
 from dualarm_env import metrics
 from dualarm_env.benchmark_episodes import make_env, run_episode
-from dualarm_env.benchmark_report import METRICS, summarize, wilson_interval
+from dualarm_env.benchmark_report import METRICS, markdown_table, summarize, wilson_interval
 from dualarm_env.layout import OBS
 from dualarm_env.policies import QuinticJointPolicy, RandomPolicy
 
@@ -64,6 +64,24 @@ def test_summary_means_and_stds_over_the_defined_values():
     assert row["rms_joint_jerk_std"] == pytest.approx(math.sqrt(2))
     # a constant column: std 0, not undefined
     assert (row["return_mean"], row["return_std"], row["return_n"]) == (1.0, 0.0, 4)
+
+
+def test_summary_time_to_rest_median_and_p90_over_the_successes():
+    # the 2 successes' times 1.0 and 2.0: median 1.5, p90 1 + 0.9 (2 - 1) = 1.9; the failures have
+    # no time to rest (counted as the 5 s time limit, the median would be 3.5)
+    row = summarize(RECORDS)
+    assert (row["time_to_rest_median"], row["time_to_rest_n"]) == (1.5, 2)
+    assert row["time_to_rest_p90"] == pytest.approx(1.9)
+    # 1, 2 and 4 s: median 2 (the mean: 7/3), p90 2 + 0.8 (4 - 2) = 3.6
+    odd = summarize([*RECORDS, _record(True, False, 4.0, 200, 0.001, 1.0)])
+    assert (odd["time_to_rest_median"], odd["time_to_rest_n"]) == (2.0, 3)
+    assert odd["time_to_rest_p90"] == pytest.approx(3.6)
+    assert summarize(RECORDS[1:3])["time_to_rest_median"] is None  # no success, no time to rest
+    lines = markdown_table([dict(row, policy="p")], [("policy", "policy")]).splitlines()
+    heads = [c.strip() for c in lines[0].strip("|").split("|")]
+    cells = dict(zip(heads, (c.strip() for c in lines[2].strip("|").split("|"))))
+    assert cells["time to rest [s] median [p90]"] == "1.5 [1.9] (n=2)"  # 2 of the 4 episodes
+    assert heads[-2:] == ["time to rest [s] median [p90]", "jerk ratio median [p90]"]
 
 
 def test_summary_of_one_and_of_no_episode():
