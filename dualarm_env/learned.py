@@ -31,13 +31,16 @@ names every path looked at; if there is no config at all, a ``UserWarning`` says
 on raw observations; if the config says no normalisation, raw observations are right.
 
 Saves (what dualarm-train writes, :func:`write_save`): one save is a model zip with the replay
-buffer and VecNormalize statistics saved at the same moment (:func:`companions`), each file
-written atomically (a temporary file in the same folder, then ``os.replace``), and a manifest
-written last (:func:`manifest_path`: ``model.json``, ``model_<N>_steps.json``) that lists each
-file with its size and SHA-256. A save is intact (:func:`save_problem`) when its manifest exists
-and every file matches it, so a save cut short, by ``kill -9`` or a full disk, is never taken for
-a complete one. :func:`latest_model` is the newest intact save of a run folder; in a folder
-written before manifests existed, the newest readable zip.
+buffer and VecNormalize statistics saved at the same moment, each file written atomically (a
+temporary file in the same folder, then ``os.replace``), and a manifest (:func:`manifest_path`:
+``model.json``, ``model_<N>_steps.json``) that lists each file with its size and SHA-256. A save
+is intact (:func:`save_problem`) when its manifest exists and every file matches it, so a save
+cut short, by ``kill -9`` or a full disk, is never taken for a complete one. The statistics sit
+beside their model (:func:`companions`); the replay buffer -- the whole buffer, often far larger
+than the model -- is one file per run folder, ``replay_buffer.pkl``, which only the newest save
+lists (:func:`replay_buffer_of`, :func:`prune_replay_buffers`); older dualarm-train versions kept
+one beside each checkpoint. :func:`latest_model` is the newest intact save of a run folder; in a
+folder written before manifests existed, the newest readable zip.
 """
 
 from __future__ import annotations
@@ -90,6 +93,7 @@ __all__ = [
     "prune_replay_buffers",
     "read_manifest",
     "read_zoo_config",
+    "replay_buffer_of",
     "resolve_model",
     "run_saves",
     "save_problem",
@@ -223,37 +227,53 @@ def _digest(path: Path, fsync: bool = False) -> dict[str, Any]:
     return {"bytes": Path(path).stat().st_size, "sha256": h.hexdigest()}
 
 
-def _atomic_file(path: Path, write: Callable[[str], Any]) -> dict[str, Any]:
-    """``write(tmp)`` to a temporary file beside ``path``, fsync, ``os.replace``; its manifest entry.
+def _staged_file(path: Path, write: Callable[[str], Any]) -> tuple[Path, dict[str, Any]]:
+    """``write(tmp)`` to a temporary file beside ``path``, fsynced, not yet renamed; (tmp, its manifest entry).
 
     :mod:`dualarm_env.io` writes bytes held in memory; SB3's savers take a path (a replay buffer
     is hundreds of MB), hence this twin of :func:`~dualarm_env.io.atomic_write_bytes`.
     """
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     os.close(fd)
+    tmp = Path(name)
     try:
-        write(tmp)
-        entry = _digest(Path(tmp), fsync=True)
+        write(name)
+        entry = _digest(tmp, fsync=True)
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates the file 0600
-        os.replace(tmp, path)
     except BaseException as exc:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         if isinstance(exc, OSError) and not isinstance(exc, OutputError):  # a full disk: the older saves are intact
             raise OutputError(f"cannot write {str(path)!r}: {exc.strerror or exc}") from exc
         raise
-    return {"name": path.name, **entry}
+    return tmp, {"name": path.name, **entry}
+
+
+def _atomic_file(path: Path, write: Callable[[str], Any]) -> dict[str, Any]:
+    """:func:`_staged_file`, then ``os.replace`` onto ``path``; its manifest entry."""
+    tmp, entry = _staged_file(path, write)
+    try:
+        os.replace(tmp, path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise OutputError(f"cannot write {str(path)!r}: {exc.strerror or exc}") from exc
+    return entry
 
 
 def _write_manifest(path: Path, data: dict[str, Any]) -> Path:
     data = {"format": MANIFEST_FORMAT, **data, "written": _dt.datetime.now().isoformat(timespec="seconds")}
     atomic_write_text(path, json.dumps(data, indent=1) + "\n")
-    with contextlib.suppress(OSError):  # the save's renames reach the disk (a folder cannot be opened on Windows)
-        fd = os.open(path.parent, os.O_RDONLY)
+    _fsync_folder(path.parent)
+    return path
+
+
+def _fsync_folder(folder: Path) -> None:
+    """The renames in ``folder`` reach the disk (a folder cannot be opened on Windows: skipped)."""
+    with contextlib.suppress(OSError):
+        fd = os.open(folder, os.O_RDONLY)
         os.fsync(fd)
         os.close(fd)
-    return path
 
 
 def read_manifest(model_path: Path) -> dict[str, Any] | None:
@@ -266,25 +286,39 @@ def read_manifest(model_path: Path) -> dict[str, Any] | None:
     return data if ok else None
 
 
-def write_save(model: BaseAlgorithm, model_path: Path) -> Path:
+def write_save(model: BaseAlgorithm, model_path: Path, replay_buffer: Path | None = None) -> Path:
     """Save ``model``, its replay buffer and VecNormalize statistics as one save; return its manifest.
 
-    Each file goes through :func:`_atomic_file`; the manifest (``timesteps``, ``transitions`` in the
-    replay buffer, each file's name, size and SHA-256) is written last. An older manifest of the
-    same name is removed first: while its files are rewritten, the save is incomplete.
+    ``replay_buffer``: where the buffer goes (dualarm-train: the run folder's ``replay_buffer.pkl``,
+    for every save; default: :func:`companions`). The manifest (``timesteps``, ``transitions`` in
+    the buffer, each file's name relative to the model's folder, size and SHA-256) is written
+    before the new buffer is renamed over the old one: until the rename this save does not match
+    its manifest and the previous save still matches the old buffer, so a save cut short at any
+    point leaves one intact save with its buffer. An older manifest of the same name is removed
+    first: while its files are rewritten, the save is incomplete.
     """
     paths = _role_paths(model_path)
     manifest_path(model_path).unlink(missing_ok=True)
     files = {"model": _atomic_file(paths["model"], model.save)}
     rb = getattr(model, "replay_buffer", None)
-    if rb is not None:
-        files["replay_buffer"] = _atomic_file(paths["replay_buffer"], model.save_replay_buffer)  # type: ignore[attr-defined]
-    vn = model.get_vec_normalize_env()
-    if vn is not None:
-        files["vecnormalize"] = _atomic_file(paths["vecnormalize"], vn.save)
-    transitions = None if rb is None else (rb.buffer_size if rb.full else rb.pos) * rb.n_envs
-    data = {"timesteps": int(model.num_timesteps), "transitions": transitions, "files": files}
-    return _write_manifest(manifest_path(model_path), data)
+    target, staged = Path(replay_buffer or paths["replay_buffer"]), None
+    try:
+        if rb is not None:
+            staged, entry = _staged_file(target, model.save_replay_buffer)  # type: ignore[attr-defined]
+            files["replay_buffer"] = {**entry, "name": os.path.relpath(target, Path(model_path).parent)}
+        vn = model.get_vec_normalize_env()
+        if vn is not None:
+            files["vecnormalize"] = _atomic_file(paths["vecnormalize"], vn.save)
+        transitions = None if rb is None else (rb.buffer_size if rb.full else rb.pos) * rb.n_envs
+        data = {"timesteps": int(model.num_timesteps), "transitions": transitions, "files": files}
+        done = _write_manifest(manifest_path(model_path), data)
+        if staged is not None:
+            os.replace(staged, target)
+            _fsync_folder(target.parent)
+    finally:
+        if staged is not None:
+            staged.unlink(missing_ok=True)  # already renamed, or a save that failed
+    return done
 
 
 def copy_save(src_model: Path, dst_model: Path) -> Path:
@@ -299,6 +333,9 @@ def copy_save(src_model: Path, dst_model: Path) -> Path:
     targets, files = _role_paths(dst_model), {}
     for role, entry in src["files"].items():
         source = Path(src_model).parent / entry["name"]
+        if source.resolve() == targets[role].resolve():  # the run folder's one replay buffer: listed, not copied
+            files[role] = {**entry, "name": targets[role].name}
+            continue
         files[role] = _atomic_file(targets[role], functools.partial(shutil.copyfile, source))
         if files[role]["sha256"] != entry["sha256"]:
             raise OutputError(f"copying {str(source)!r} to {str(targets[role])!r} changed it (SHA-256 differs)")
@@ -312,12 +349,13 @@ def _renamed(files: dict[str, Any], model_path: Path) -> dict[str, Any]:
     return {role: {**e, "name": names[role].name} for role, e in files.items()}
 
 
-def save_problem(model_path: Path, strict: bool | None = None) -> str | None:
+def save_problem(model_path: Path, strict: bool | None = None, ignore_buffer: bool = False) -> str | None:
     """Why the save of ``model_path`` is not intact; None when it is.
 
     ``strict`` (default: whether its run folder holds any manifest): the manifest must exist and
     every file it lists must have its size and SHA-256. Not strict (a folder from before
-    manifests): the zip must be readable and pass its CRC checks.
+    manifests): the zip must be readable and pass its CRC checks. ``ignore_buffer``: the replay
+    buffer the manifest lists is not checked (is the rest of the save intact?).
     """
     model_path = Path(model_path)
     if strict is None:
@@ -331,7 +369,9 @@ def save_problem(model_path: Path, strict: bool | None = None) -> str | None:
         return f"incomplete: no manifest {manifest_path(model_path).name} (the save did not finish)"
     if data["files"].get("model", {}).get("name") != model_path.name:
         return f"its manifest {manifest_path(model_path).name} describes another save"
-    for entry in data["files"].values():
+    for role, entry in data["files"].items():
+        if ignore_buffer and role == "replay_buffer":
+            continue
         p = model_path.parent / entry["name"]
         if not p.is_file():
             return f"{p.name} is missing"
@@ -414,25 +454,37 @@ def adopt_save(model_path: Path) -> Path:
     return _write_manifest(manifest_path(model_path), data)
 
 
-def prune_replay_buffers(keep: Path) -> list[Path]:
-    """Delete the replay buffers of the other checkpoints beside ``keep`` (each is the whole buffer).
+def replay_buffer_of(model_path: Path) -> Path | None:
+    """The replay buffer file of a save: the one its manifest lists (None: it lists none); for a save
+    without a manifest (a folder from before manifests), :func:`companions`'s if it exists."""
+    data = read_manifest(model_path)
+    if data is not None:
+        entry = data["files"].get("replay_buffer")
+        return None if entry is None else Path(model_path).parent / entry["name"]
+    legacy = companions(model_path)[0]
+    return legacy if legacy.is_file() else None
 
-    A checkpoint's manifest is rewritten without its buffer before the buffer is deleted, so the
-    checkpoint stays an intact save (of the model and statistics). Returns the deleted files.
+
+def prune_replay_buffers(keep: Path) -> list[Path]:
+    """After the save of ``keep``, no other save of its run folder keeps a replay buffer (each is the whole buffer).
+
+    Every other save's manifest that lists a buffer is rewritten without it (the save stays intact:
+    model and statistics), then that buffer file is deleted unless it is ``keep``'s (a run folder
+    keeps one; an older version's checkpoint buffer goes here). Returns the deleted files.
     """
-    keep_buffer, deleted = companions(keep)[0], []
-    for p in sorted(Path(keep).parent.glob("*_replay_buffer_*_steps.pkl")):
-        m = re.fullmatch(r"(.*)_replay_buffer_(\d+)_steps\.pkl", p.name)
-        if p == keep_buffer or m is None:
-            continue
-        model = p.with_name(f"{m.group(1)}_{m.group(2)}_steps.zip")
+    keep_buffer = replay_buffer_of(keep)
+    kept = keep_buffer.resolve() if keep_buffer is not None else None
+    run, deleted = _run_folder_of(keep), []
+    for model in run_saves(run):
         data = read_manifest(model)
-        if data is not None and "replay_buffer" in data["files"]:
-            data["files"].pop("replay_buffer")
-            rest = {k: v for k, v in data.items() if k not in ("format", "written")}
-            _write_manifest(manifest_path(model), {**rest, "replay_buffer_pruned": True})
-        p.unlink(missing_ok=True)
-        deleted.append(p)
+        if model == Path(keep) or data is None or "replay_buffer" not in data["files"]:
+            continue
+        buffer = model.parent / data["files"].pop("replay_buffer")["name"]
+        rest = {k: v for k, v in data.items() if k not in ("format", "written")}
+        _write_manifest(manifest_path(model), {**rest, "replay_buffer_pruned": True})
+        if buffer.resolve() != kept and buffer.exists():
+            buffer.unlink()
+            deleted.append(buffer)
     return deleted
 
 

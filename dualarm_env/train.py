@@ -1,8 +1,9 @@
 """Train SAC, TD3, PPO (Stable-Baselines3), CAPS (SAC with a smoothness-regularised actor) or SBX's SAC on ``DualArmCarry-v0``.
 
-(Over 600 lines for now: the signal handling and the atomic, manifest-checked saves that make a
-run folder always resumable live here next to the loop they guard; they are the next thing to
-move into a module of their own.)
+Developer notes (``dualarm-train --help`` shows :data:`HELP_DESCRIPTION` and :data:`HELP_EPILOG`
+instead). Over 600 lines for now: the signal handling and the atomic, manifest-checked saves that
+make a run folder always resumable live here next to the loop they guard; they are the next thing
+to move into a module of their own.
 
 Usage (from any directory, after ``pip install dualarm-env[train]``; ``python -m
 dualarm_env.train`` and, in a clone, ``python train/train.py`` work the same)::
@@ -23,19 +24,29 @@ Run folder ``{run_dir}/{env_id}__{algo}__{seed}__{YYYYmmdd-HHMMSS}`` (or ``--run
 
     config.yaml          fully resolved config (+ command line, package versions, resume history);
                          a shipped config is recorded by its name, a user file as given
-    model.zip            the last save (end of training, or Ctrl-C), with replay_buffer.pkl
-    replay_buffer.pkl    (SAC/TD3) and vecnormalize.pkl (when ``normalize`` is on); model.json is
-    vecnormalize.pkl     its manifest
-    checkpoints/         every save, as model_<N>_steps.zip, model_vecnormalize_<N>_steps.pkl,
-                         model_replay_buffer_<N>_steps.pkl (the newest save's only: each is the
-                         whole buffer) and the manifest model_<N>_steps.json: every
-                         ``--checkpoint-freq`` steps, and the last save
+    model.zip            the last save (end of training, or Ctrl-C), with vecnormalize.pkl (when
+    vecnormalize.pkl     ``normalize`` is on); model.json is its manifest
+    replay_buffer.pkl    (SAC/TD3) the newest save's replay buffer: one file per run folder,
+                         rewritten (atomically) by every save and listed by the newest save's
+                         manifests only. SB3 pickles the whole buffer, all ``buffer_size`` rows,
+                         filled or not, so it has its full size from the first save on
+    checkpoints/         every save, as model_<N>_steps.zip, model_vecnormalize_<N>_steps.pkl and
+                         the manifest model_<N>_steps.json: every ``--checkpoint-freq`` steps, and
+                         the last save (no replay buffer: the newest is replay_buffer.pkl)
     monitor/             one Monitor CSV per training env (with ``is_success``)
     tb/                  TensorBoard logs
     eval/                evaluations.npz (EvalCallback: timesteps, results, ep_lengths,
                          successes) and log.csv (timesteps, mean_reward, std_reward,
                          success_rate, mean_ep_length, time_s = wall seconds since this
                          process started), one row per evaluation
+
+Length. SB3 stops only between whole rollouts (:func:`~dualarm_env.train_config.timestep_plan`):
+a run ends at the first rollout end at or past its total (``train_freq: 8``, 1500 asked: 1504),
+and the trainer says so at the start and the end. A SAC/TD3 run that would end at or before
+``learning_starts`` (no gradient step) is refused before a run folder is made
+(:func:`~dualarm_env.train_config.check_training_happens`). At the start the trainer prints what
+the run folder will hold (:func:`replay_buffer_file_bytes`, :func:`model_file_bytes`), at the end
+what it holds.
 
 Saves. Every file is written atomically (a temporary file in the same folder, then
 ``os.replace``) and each save's manifest, listing its files with their sizes and SHA-256, is
@@ -64,7 +75,9 @@ Subprocess env workers ignore both signals (the trainer closes them after saving
 
 ``--resume RUN_DIR`` reloads ``config.yaml`` and the newest intact save (model.zip or a
 checkpoint, checked against its manifest: a damaged or incomplete newer one is named, moved to
-``checkpoints/unusable/`` and skipped), its replay buffer and VecNormalize statistics, and
+``checkpoints/unusable/`` and skipped; a save intact but for a damaged replay_buffer.pkl is resumed
+without it, with an empty buffer, when no older save is intact with one), its replay buffer and
+VecNormalize statistics, and
 continues counting timesteps (``reset_num_timesteps=False``) until the config's ``n_timesteps``
 (or ``--total-timesteps``), appending to the same monitor, TensorBoard and eval logs (evaluations
 logged after the save resumed from are dropped: their steps were not saved). Only the flags in
@@ -90,10 +103,12 @@ evaluation: :func:`dualarm_env.learned.load_policy` (re-exported here).
 from __future__ import annotations
 
 import contextlib
+import copy
 import csv
 import datetime as _dt
 import io
 import os
+import pickle
 import shlex
 import shutil
 import signal
@@ -110,6 +125,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EvalCallback, ProgressBarCallback
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
+from stable_baselines3.common.save_util import recursive_getattr
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecNormalize
 
@@ -121,6 +137,8 @@ from .pink import attach_pink, pink_action_noise
 from .train_config import (
     PROG,
     Args,
+    TimestepPlan,
+    check_training_happens,
     exclusive,
     free_name,
     new_run_folder,
@@ -130,6 +148,7 @@ from .train_config import (
     resolve_config,
     resume_config,
     split_horizon,
+    timestep_plan,
     trim_eval_logs,
     versions,
     write_run_config,
@@ -153,6 +172,8 @@ __all__ = [
     "load_policy",
     "main",
     "make_env",
+    "model_file_bytes",
+    "replay_buffer_file_bytes",
     "save_checkpoint",
     "save_run",
     "validate_config",
@@ -162,6 +183,44 @@ __all__ = [
 TrainError = DualArmError
 #: What stops the trainer (after saving): Ctrl-C and ``kill``'s default.
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+#: The run folder's one replay buffer file, rewritten by every save (SAC/TD3).
+REPLAY_BUFFER = "replay_buffer.pkl"
+
+#: ``dualarm-train --help``: for users, plain text (the module docstring is for developers).
+HELP_DESCRIPTION = (
+    "Train SAC, TD3, PPO, CAPS (SAC with a smoothness-regularised actor) or SBX's SAC (JAX) on "
+    "DualArmCarry-v0, from a shipped config or your own YAML file."
+)
+HELP_EPILOG = """\
+examples:
+  dualarm-train --algo sac --seed 0                       the shipped config "sac"
+  dualarm-train --algo sac --config sac_lowpass           another shipped config
+  dualarm-train --algo sac --config my_sac.yaml           a config file (path relative to here)
+  dualarm-train --algo caps --config caps_residual        CAPS
+  dualarm-train --algo sbx_sac --config sac_lowpass       SBX's SAC (pip install "dualarm-env[sbx]")
+  dualarm-train --algo ppo --env-config hard --n-envs 2   a shipped env preset
+  dualarm-train --algo sac --env-arg pos_weight=2 --hyperparams learning_starts=500
+  dualarm-train --resume runs/DualArmCarry-v0__sac__0__20250101-120000 --total-timesteps 400000
+
+settings: the config file < --env-config < --env-kwargs < --env-arg, --hyperparams and the other
+flags (later wins). Everything is checked before any env is built.
+
+run folder: RUN_DIR/ENV_ID__ALGO__SEED__DATE-TIME (or --run-name), holding
+  config.yaml          the resolved config (resume with --resume RUN_FOLDER)
+  model.zip            the last save (end of training, or Ctrl-C), with vecnormalize.pkl
+  replay_buffer.pkl    SAC/TD3: the newest save's replay buffer, one file per run folder; it holds
+                       all buffer_size rows, filled or not, so it is full size from the first save
+  checkpoints/         the model every --checkpoint-freq timesteps, and the last one
+  eval/ monitor/ tb/   evaluation log, episode logs, TensorBoard logs
+The trainer prints at the start how big the run folder will get, and at the end how big it is.
+
+length: SB3 stops only after whole rollouts (SAC/TD3: train_freq steps of every env; PPO: n_steps
+steps of every env), so a run can end a little past --total-timesteps; the trainer says where and
+why. A SAC/TD3 run that would end before learning_starts is refused: it would make no gradient step.
+
+stopping: Ctrl-C or SIGTERM saves the run at the next consistent point and exits with 130 (SIGTERM:
+143); continue it with --resume. After kill -9 a run resumes from its last complete save.
+"""
 
 
 # ---------------------------------------------------------------------------------------------
@@ -481,13 +540,14 @@ def save_checkpoint(model: BaseAlgorithm, run_dir: Path) -> Path:
     """The save of this moment as ``checkpoints/model_<N>_steps.*`` (N = num_timesteps), unless it is there intact.
 
     Saves are made only at consistent points, and a resume sets newer saves aside, so an intact
-    save of the same N holds this state. The older checkpoints' replay buffers are deleted once
-    this save is complete.
+    save of the same N holds this state. The replay buffer goes to the run folder's one
+    ``replay_buffer.pkl`` (:func:`dualarm_env.learned.write_save`); once this save is complete no
+    other save lists it (:func:`dualarm_env.learned.prune_replay_buffers`).
     """
     path = run_dir / "checkpoints" / f"model_{model.num_timesteps}_steps.zip"
     path.parent.mkdir(exist_ok=True)
     if L.save_problem(path, strict=True) is not None:
-        L.write_save(model, path)
+        L.write_save(model, path, replay_buffer=run_dir / REPLAY_BUFFER)
         L.prune_replay_buffers(path)
     return path
 
@@ -501,6 +561,110 @@ def save_run(model: BaseAlgorithm, run_dir: Path) -> list[Path]:
     L.copy_save(save_checkpoint(model, run_dir), run_dir / "model.zip")
     data = L.read_manifest(run_dir / "model.zip") or {"files": {}}
     return [run_dir / e["name"] for e in data["files"].values()]
+
+
+# ---------------------------------------------------------------------------------------------
+# How big a run folder gets: the replay buffer file and the model saves
+# ---------------------------------------------------------------------------------------------
+def replay_buffer_file_bytes(model: BaseAlgorithm) -> int | None:
+    """The size [bytes] of the replay buffer file SB3 writes for ``model``; None: it has no replay buffer.
+
+    SB3 pickles the whole buffer object: every allocated row (``buffer_size``), filled or not, of
+    observations, next observations, actions, rewards, dones and timeouts. That is the arrays'
+    bytes plus the pickle of the rest, measured on a copy of the buffer with empty arrays.
+    """
+    rb = getattr(model, "replay_buffer", None)
+    if rb is None:
+        return None
+    shell, arrays = copy.copy(rb), 0
+    for key, value in vars(rb).items():
+        if isinstance(value, np.ndarray):
+            arrays += value.nbytes
+            setattr(shell, key, value[:0])
+        elif isinstance(value, dict) and value and all(isinstance(v, np.ndarray) for v in value.values()):
+            arrays += sum(v.nbytes for v in value.values())  # DictReplayBuffer: one array per observation key
+            setattr(shell, key, {k: v[:0] for k, v in value.items()})
+    return arrays + len(pickle.dumps(shell, protocol=pickle.HIGHEST_PROTOCOL))
+
+
+def _state_bytes_at_first_step(opt: torch.optim.Optimizer) -> int:
+    """The bytes an optimiser's saved state grows by at its first step (Adam: two moments and a step count per
+    parameter), measured on a copy of it (and of its parameters) stepped once with zero gradients."""
+    twin = copy.deepcopy(opt)
+    for group in twin.param_groups:
+        for p in group["params"]:
+            p.grad = torch.zeros_like(p)
+    twin.step()
+    sizes = []
+    for o in (twin, opt):
+        buf = io.BytesIO()
+        torch.save(o.state_dict(), buf)
+        sizes.append(len(buf.getvalue()))
+    return sizes[0] - sizes[1]
+
+
+def model_file_bytes(model: BaseAlgorithm) -> int:
+    """The size [bytes] of a model zip of ``model`` once it has trained.
+
+    A save to memory now, plus the state its torch optimisers allocate at their first step (SB3's
+    zip is not compressed), which a model that has not trained yet does not hold: a SAC checkpoint
+    from before ``learning_starts`` is about half the size of the later ones.
+    """
+    buf = io.BytesIO()
+    model.save(buf)
+    size = len(buf.getvalue())
+    for name in model._get_torch_save_params()[0]:  # noqa: SLF001  (the state dicts SB3 saves)
+        opt = recursive_getattr(model, name)
+        if isinstance(opt, torch.optim.Optimizer) and not opt.state:
+            size += _state_bytes_at_first_step(opt)
+    return size
+
+
+def _size(n: float) -> str:
+    for unit, scale in (("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if n >= scale:
+            return f"{n / scale:.3g} {unit}"
+    return f"{int(n)} B"
+
+
+def _folder_bytes(folder: Path, skip: tuple[str, ...] = ()) -> int:
+    return sum(p.stat().st_size for p in folder.rglob("*") if p.is_file() and p.name not in skip)
+
+
+def _checkpoints_ahead(cfg: dict, plan: TimestepPlan) -> int:
+    """The checkpoints a session will write: at the first consistent point at or after each
+    multiple of checkpoint_freq (:class:`_Saver`), and the last save."""
+    end, freq = plan.end if plan.end is not None else plan.asked, cfg["checkpoint_freq"]
+    step = (plan.rollout if cfg["algo"] in OFF_POLICY else None) or cfg["n_envs"]
+    due = range((plan.start // freq + 1) * freq, end + 1, freq) if freq > 0 else range(0)
+    return len({plan.start + -(-(d - plan.start) // step) * step for d in due} | {end})
+
+
+def _size_forecast(cfg: dict, run_dir: Path, model: BaseAlgorithm, plan: TimestepPlan) -> str:
+    """What the run folder will hold when the session ends (what is there now, the buffer, the model saves)."""
+    buffer, each, saves = replay_buffer_file_bytes(model), model_file_bytes(model), _checkpoints_ahead(cfg, plan) + 1
+    total = _folder_bytes(run_dir, skip=("model.zip", REPLAY_BUFFER)) + saves * each + (buffer or 0)
+    parts = [f"{saves} model saves (checkpoints/, model.zip) of about {_size(each)}"]
+    if buffer is not None:
+        rb: Any = getattr(model, "replay_buffer", None)
+        rows, end = rb.buffer_size * rb.n_envs, plan.end if plan.end is not None else plan.asked
+        text = f"{REPLAY_BUFFER} {_size(buffer)} (all buffer_size={rows} rows from the first save on"
+        if rows > end and not cfg.get("resumes"):
+            text += (
+                f"; this run fills {end}: --hyperparams buffer_size={end} would make it {_size(buffer * end / rows)}"
+            )
+        parts.insert(0, text + ")")
+    return f"Run folder: about {_size(total)} when done: " + ", ".join(parts)
+
+
+def _folder_report(run_dir: Path) -> str:
+    """The run folder's size now, and its largest entries."""
+    sizes = {
+        p.name + ("/" if p.is_dir() else ""): _folder_bytes(p) if p.is_dir() else p.stat().st_size
+        for p in run_dir.iterdir()
+    }
+    largest = sorted(sizes.items(), key=lambda kv: -kv[1])[:3]
+    return f"Run folder size: {_size(sum(sizes.values()))} (" + ", ".join(f"{n} {_size(b)}" for n, b in largest) + ")"
 
 
 def _listing(run_dir: Path) -> str:
@@ -556,15 +720,22 @@ def _new_model(cfg: dict, run_dir: Path) -> tuple[BaseAlgorithm, VecEnv, VecEnv]
     return model, env, eval_env
 
 
-def _load_save(cfg: dict, path: Path, run_dir: Path) -> tuple[BaseAlgorithm, Path | None]:
-    """The model of one save with its replay buffer (no env yet), and its statistics file (checked readable)."""
-    replay, vn_path = L.companions(path)
+def _load_save(
+    cfg: dict, path: Path, run_dir: Path, buffer_problem: str | None = None
+) -> tuple[BaseAlgorithm, Path | None]:
+    """The model of one save with its replay buffer (no env yet), and its statistics file (checked readable).
+
+    ``buffer_problem``: why the save's replay buffer is not to be loaded (the model resumes with an empty one).
+    """
+    _, vn_path = L.companions(path)
+    off_policy = cfg["algo"] in OFF_POLICY
+    replay = L.replay_buffer_of(path) if off_policy and buffer_problem is None else None
     if cfg["normalize"]:
         if not vn_path.exists():
             raise ModelLoadError(f"run uses normalize but VecNormalize statistics {str(vn_path)!r} are missing")
         load_vecnormalize(vn_path)
     model: Any = load_model(cfg["algo"], path, device=cfg["device"], tensorboard_log=str(run_dir / "tb"))
-    if cfg["algo"] in OFF_POLICY and replay.exists():
+    if replay is not None:
         try:
             model.load_replay_buffer(replay)
         except Exception as exc:  # noqa: BLE001
@@ -572,28 +743,46 @@ def _load_save(cfg: dict, path: Path, run_dir: Path) -> tuple[BaseAlgorithm, Pat
         rb, n = model.replay_buffer, model.num_timesteps
         if not rb.full and rb.pos * rb.n_envs != n:  # saved inside a step, by an older version
             print(f"note: {replay.name} holds {rb.pos * rb.n_envs} transitions for {n} timesteps", file=sys.stderr)
+    elif off_policy:
+        why = buffer_problem or f"it lists none (a run folder keeps one, {REPLAY_BUFFER}, with its newest save)"
+        print(f"warning: resuming {path} with an empty replay buffer: {why}", file=sys.stderr)
     return model, (vn_path if cfg["normalize"] else None)
 
 
 def _newest_save(cfg: dict, run_dir: Path) -> tuple[BaseAlgorithm, Path, Path | None]:
-    """The newest save of the run that is intact and loads; the newer ones are named and set aside."""
+    """The newest save of the run that is intact and loads; the newer ones are named and set aside.
+
+    The run's one replay buffer is listed by its newest save only. The newest save intact but for
+    that buffer (damaged; or a save cut short between its manifest and the buffer's rename) is the
+    spare: resumed with an empty buffer unless the next intact save has a buffer of its own.
+    """
     saves = L.run_saves(run_dir)
     if not saves:
         latest_model(run_dir)  # raises: no model to resume
     strict, skipped = L.has_manifests(run_dir), list[tuple[Path, str]]()
-    for path in saves:
-        problem = L.save_problem(path, strict)
-        if problem is None:
+    spare: int | None = None  # its index in skipped
+    for path in [*saves, None]:  # None: no save left but the spare
+        problem = None if path is None else L.save_problem(path, strict)
+        if path is not None and problem is not None:
+            if spare is None and cfg["algo"] in OFF_POLICY and L.save_problem(path, strict, ignore_buffer=True) is None:
+                spare = len(skipped)
+            skipped.append((path, problem))
+            continue
+        tries: list[tuple[Path, str | None, list[tuple[Path, str]]]] = [] if path is None else [(path, None, skipped)]
+        if spare is not None and (path is None or L.replay_buffer_of(path) is None):
+            tries.insert(0, (*skipped[spare], skipped[:spare]))
+            spare = None  # tried once
+        for chosen, buffer_problem, newer in tries:
             try:
-                model, vn_path = _load_save(cfg, path, run_dir)
+                model, vn_path = _load_save(cfg, chosen, run_dir, buffer_problem)
             except ModelLoadError as exc:
-                problem = str(exc)
-            else:
-                if not strict:  # a run from before manifests: from now on, a save without one is incomplete
-                    L.adopt_save(path)
-                _set_aside(skipped, path, run_dir)
-                return model, path, vn_path
-        skipped.append((path, problem))
+                if buffer_problem is None:
+                    skipped.append((chosen, str(exc)))
+                continue
+            if not strict:  # a run from before manifests: from now on, a save without one is incomplete
+                L.adopt_save(chosen)
+            _set_aside(newer, chosen, run_dir)
+            return model, chosen, vn_path
     raise ModelLoadError(
         f"no intact save to resume in {str(run_dir)!r}: " + "; ".join(f"{str(p)!r}: {why}" for p, why in skipped)
     )
@@ -629,8 +818,6 @@ def _resumed_model(cfg: dict, run_dir: Path, command: str) -> tuple[BaseAlgorith
         _close(env, eval_env)
         raise ModelLoadError(f"the save {str(path)!r} does not fit the run's env: {exc}") from exc
     _pink(cfg, model, cfg["seed"] + start)  # a save does not carry its exploration distribution
-    if cfg["algo"] in OFF_POLICY and not L.companions(path)[0].exists():
-        print(f"warning: no replay buffer beside {path}; continuing with an empty one", file=sys.stderr)
     trim_eval_logs(run_dir, start)
     repair_monitors(run_dir)
     set_random_seed(cfg["seed"] + start)
@@ -663,7 +850,7 @@ def main(argv: list[str] | None = None) -> Path:
 
 def _command(argv: list[str] | None, restore_signals: bool) -> Path:
     argv = sys.argv[1:] if argv is None else list(argv)
-    args = parse_args(argv, description=__doc__.split("\n")[0], epilog="\n\n".join(__doc__.split("\n\n")[1:3]))
+    args = parse_args(argv, description=HELP_DESCRIPTION, epilog=HELP_EPILOG)
     command = shlex.join([PROG, *argv])
     with _Signals(restore=restore_signals) as signals:
         try:
@@ -680,11 +867,13 @@ def _command(argv: list[str] | None, restore_signals: bool) -> Path:
 def _main(args: Args, command: str, signals: _Signals) -> Path:
     if args.resume:
         cfg, run_dir = resume_config(args)
+        check_training_happens(cfg, _total_from(args, cfg, str(run_dir / "config.yaml")), resume=True)
         for sub in ("", "checkpoints", "eval", "monitor", "tb"):
             if sub == "" or (run_dir / sub).is_dir():
                 ensure_writable(run_dir / sub, "run folder")
     else:
         cfg = resolve_config(args, command)
+        check_training_happens(cfg, _total_from(args, cfg, f"the config {cfg['config_file']!r}"))
         ensure_writable(args.run_dir, "--run-dir")
         run_dir = new_run_folder(args, cfg)
     cfg["run_dir"] = str(run_dir)
@@ -697,6 +886,15 @@ def _main(args: Args, command: str, signals: _Signals) -> Path:
         if not args.resume and not made:
             shutil.rmtree(run_dir, ignore_errors=True)  # setup failed: leave no half-made run folder
         raise
+
+
+def _total_from(args: Args, cfg: dict, source: str) -> str:
+    """The run's total as it was given, for a message: ``--total-timesteps 1500``, ``n_timesteps: 1500 in ...``."""
+    if "total_timesteps" in args.explicit:
+        return f"--total-timesteps {cfg['n_timesteps']}"
+    if any(h.partition("=")[0].strip() == "n_timesteps" for h in args.hyperparams or []):
+        return f"--hyperparams n_timesteps={cfg['n_timesteps']}"
+    return f"n_timesteps: {cfg['n_timesteps']} in {source}"
 
 
 def _run(args: Args, cfg: dict, run_dir: Path, command: str, signals: _Signals) -> Path:
@@ -724,6 +922,7 @@ def _run(args: Args, cfg: dict, run_dir: Path, command: str, signals: _Signals) 
             flush=True,
         )
         raise SystemExit(signals.exit_code)
+    print(_folder_report(run_dir))
     print(f"Run saved to {run_dir}: {_listing(run_dir)}", flush=True)
     return run_dir
 
@@ -733,7 +932,13 @@ def _learn(args: Args, cfg: dict, run_dir: Path, model: BaseAlgorithm, eval_env:
     if not args.no_progress:  # ours, not learn(progress_bar=True)'s: closed after a stop too
         callbacks.append(ProgressBarCallback())
     t0, n0 = time.time(), model.num_timesteps
-    print(f"Training from {n0} to {cfg['n_timesteps']} timesteps (Ctrl-C: save and exit)", flush=True)
+    plan = timestep_plan(cfg, n0)
+    if plan.end is None:
+        to = f"{plan.asked} timesteps (or a little more: whole rollouts of {plan.rollout_text})"
+    else:
+        to = f"{plan.end} timesteps" + (f" ({plan.why(plan.end)})" if plan.end != plan.asked else "")
+    print(f"Training from {n0} to {to} (Ctrl-C: save and exit)", flush=True)
+    print(_size_forecast(cfg, run_dir, model, plan), flush=True)
     signals.deferred = True
     try:
         model.learn(
@@ -747,10 +952,11 @@ def _learn(args: Args, cfg: dict, run_dir: Path, model: BaseAlgorithm, eval_env:
             if isinstance(cb, ProgressBarCallback):
                 cb.on_training_end()
         return
-    dt = time.time() - t0
+    dt, n = time.time() - t0, model.num_timesteps
+    why = plan.why(n)
     print(
-        f"Trained {model.num_timesteps - n0} timesteps in {dt:.1f} s "
-        f"({(model.num_timesteps - n0) / max(dt, 1e-9):.1f} steps/s); total {model.num_timesteps}"
+        f"Trained {n - n0} timesteps in {dt:.1f} s ({(n - n0) / max(dt, 1e-9):.1f} steps/s); total {n}"
+        + (f", {why}" if why else "")
     )
 
 

@@ -21,6 +21,10 @@ The horizon is set once: the reserved key ``max_episode_steps`` (null: the regis
 gym.make's ``max_episode_steps`` (the TimeLimit), which the env's elapsed-time observation
 follows; an env argument ``max_episode_steps`` is read as that key (a different value is an error).
 
+How long a run trains: :func:`timestep_plan` (SB3 stops only between whole rollouts, so a run
+can end past its total) and :func:`check_training_happens` (a SAC/TD3 run that would end before
+its first gradient step is refused).
+
 Also the run folder's own files (no SB3 here either): :func:`new_run_folder`,
 :func:`write_run_config`, :func:`resume_config` (a run's config.yaml re-validated; errors name the
 file and key), :func:`trim_eval_logs` and :func:`repair_monitors` (on resume), :func:`exclusive`
@@ -59,6 +63,7 @@ from .params import PARAM_NAMES, EnvParams
 from .train_schema import (
     ALGOS,
     EVAL_SEED_OFFSET,
+    OFF_POLICY,
     RESERVED_KEYS,
     VEC_ENVS,
     algo_parameters,
@@ -75,8 +80,10 @@ __all__ = [
     "RESERVED_KEYS",
     "RESUME_FLAGS",
     "Args",
+    "TimestepPlan",
     "algo_parameters",
     "build_hyperparams",
+    "check_training_happens",
     "effective_env_kwargs",
     "env_arguments",
     "exclusive",
@@ -87,6 +94,7 @@ __all__ = [
     "remove_temporaries",
     "resume_config",
     "split_horizon",
+    "timestep_plan",
     "trim_eval_logs",
     "validate_config",
     "write_run_config",
@@ -131,13 +139,15 @@ class Args:
         None, "total training timesteps (overrides n_timesteps; with --resume: the new total)"
     )
     device: str = _arg("cpu", "torch device: cpu, cuda or auto")
-    torch_threads: int = _arg(1, "torch.set_num_threads (1 measured fastest for SAC on 2 cores, see module doc)")
+    torch_threads: int = _arg(1, "torch.set_num_threads (1 was fastest for SAC on a 2-core machine)")
     run_dir: str = _arg("runs", "parent folder of run folders")
     run_name: str | None = _arg(None, "run folder name (default {env_id}__{algo}__{seed}__{YYYYmmdd-HHMMSS})")
     resume: str | None = _arg(None, "continue the run in this run folder")
     eval_freq: int = _arg(10_000, "evaluate every N training timesteps (0 disables)")
     eval_episodes: int = _arg(10, "episodes per evaluation")
-    checkpoint_freq: int = _arg(50_000, "checkpoint every N training timesteps (0 disables)")
+    checkpoint_freq: int = _arg(
+        50_000, "checkpoint the model every N training timesteps (0 disables; the replay buffer is not copied)"
+    )
     no_progress: bool = _arg(False, "no progress bar")
     explicit: frozenset = field(default=frozenset(), metadata={"cli": False})  # flags given on the command line
 
@@ -419,6 +429,92 @@ def resolve_config(args: Args, command: str) -> dict:
         "versions": versions(),
         "resumes": [],
     }
+
+
+# ---------------------------------------------------------------------------------------------
+# How many timesteps a run trains: SB3 checks the total only between whole rollouts
+# ---------------------------------------------------------------------------------------------
+def _setting(cfg: dict, key: str) -> Any:
+    """A hyperparameter of the run: its config's value, else the algorithm's default."""
+    if key in cfg["hyperparams"]:
+        return cfg["hyperparams"][key]
+    return algo_parameters(cfg["algo"])[key].default
+
+
+@dataclass(frozen=True)
+class TimestepPlan:
+    """Where SB3 will stop a run, and why that can be past the total asked for.
+
+    SB3's ``learn`` loop checks the total only between rollouts, and a rollout is never cut
+    short: SAC/TD3 (CAPS, SBX) collect ``train_freq`` steps of every env, PPO ``n_steps`` steps
+    of every env. A run therefore ends at the first rollout end at or past its total.
+    """
+
+    asked: int  # the run's total: n_timesteps, or --total-timesteps [timesteps]
+    start: int  # timesteps already trained (a resumed save's) [timesteps]
+    rollout: int | None  # timesteps per rollout; None: train_freq counts episodes, whose length varies
+    rollout_text: str  # what a rollout is, e.g. "train_freq=8 steps x 1 env = 8 timesteps"
+
+    @property
+    def end(self) -> int | None:
+        """The timesteps at which the run will stop (None: not known in advance)."""
+        if self.asked <= self.start:
+            return self.start
+        if self.rollout is None:
+            return None
+        return self.start + -(-(self.asked - self.start) // self.rollout) * self.rollout
+
+    def why(self, ran_to: int) -> str:
+        """Why a run that ended at ``ran_to`` timesteps did not end at the total asked for ('' if it did)."""
+        if ran_to == self.asked:
+            return ""
+        return (
+            f"not the {self.asked} asked: SB3 trains in whole rollouts ({self.rollout_text}) "
+            f"and stops after the first that reaches {self.asked}"
+        )
+
+
+def timestep_plan(cfg: dict, start: int = 0) -> TimestepPlan:
+    """How a run of ``cfg`` (a resolved config) continued from ``start`` timesteps will end."""
+    n_envs, envs = cfg["n_envs"], f"{cfg['n_envs']} env" + ("s" if cfg["n_envs"] > 1 else "")
+    if cfg["algo"] in OFF_POLICY:
+        freq = _setting(cfg, "train_freq")
+        n, unit = (int(freq), "step") if isinstance(freq, (int, float)) else (int(freq[0]), str(freq[1]))
+        if unit == "episode":
+            return TimestepPlan(cfg["n_timesteps"], start, None, f"train_freq={n} episode(s) x {envs}")
+        text = f"train_freq={n} steps x {envs} = {n * n_envs} timesteps"
+        return TimestepPlan(cfg["n_timesteps"], start, n * n_envs, text)
+    n_steps = int(_setting(cfg, "n_steps"))
+    text = f"n_steps={n_steps} x {envs} = {n_steps * n_envs} timesteps"
+    return TimestepPlan(cfg["n_timesteps"], start, n_steps * n_envs, text)
+
+
+def check_training_happens(cfg: dict, total_from: str, resume: bool = False) -> None:
+    """ConfigError when a SAC/TD3 (CAPS, SBX) run would end before its first gradient step.
+
+    SB3 takes random actions and makes no update until more than ``learning_starts`` timesteps
+    are collected (counted from the run's start, also after a resume); the run ends where
+    :func:`timestep_plan` says (or, train_freq in episodes, at its total at the earliest). PPO is
+    not checked: it updates after every rollout, its first included, however short the total.
+    ``total_from``: the total as it was given (``--total-timesteps 1500``, ``n_timesteps: 1500 in ...``).
+    """
+    if cfg["algo"] not in OFF_POLICY:
+        return
+    starts, plan = int(_setting(cfg, "learning_starts")), timestep_plan(cfg)
+    end = plan.asked if plan.end is None else plan.end
+    if end > starts:
+        return
+    ends = "" if end == plan.asked else f" (whole rollouts: {plan.rollout_text})"
+    lower = (
+        "learning_starts is fixed by the run's config.yaml"
+        if resume
+        else f"or lower learning_starts below {end} with --hyperparams learning_starts=N"
+    )
+    raise ConfigError(
+        f"{total_from} trains nothing: {cfg['algo']} makes no gradient step until more than "
+        f"learning_starts={starts} timesteps are collected (random actions until then), and the run ends at "
+        f"{end}{ends}. Give --total-timesteps above {starts} ({lower})"
+    )
 
 
 # ---------------------------------------------------------------------------------------------

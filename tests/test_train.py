@@ -1,7 +1,8 @@
 """dualarm_env.train (dualarm-train): smoke runs of SAC/TD3/PPO, resume, config validation, bad model files.
 
 Signals (Ctrl-C, SIGTERM, kill -9): test_train_signals.py; damaged saves, what a resume continues
-and bad run folders: test_train_resume.py; where config errors point: test_train_inputs.py.
+and bad run folders: test_train_resume.py; where config errors point: test_train_inputs.py; how long a
+run trains, runs refused for learning nothing, the run folder's size, --help: test_train_plan.py.
 
 CI-sized: episodes are cut to 50 steps (reserved config key ``max_episode_steps``), networks to
 64x64, runs to a few hundred steps. Subprocesses run in a temporary folder outside the clone,
@@ -132,7 +133,9 @@ def test_smoke_run_writes_a_complete_run_folder(algo, tmp_path):
     assert cfg["env_kwargs_effective"]["action_mode"] == "master"
 
     model = T.load_model(algo, run / "model.zip")
-    assert model.num_timesteps >= 300
+    # whole rollouts: sac/td3 train_freq 8 x 1 env, ppo n_steps 64 x 2 envs; said at the end
+    assert model.num_timesteps == {"sac": 304, "td3": 304, "ppo": 384}[algo]
+    assert f"; total {model.num_timesteps}, not the 300 asked: SB3 trains in whole rollouts" in proc.stdout
     n_envs = cfg["n_envs"]
     monitors = sorted((run / "monitor").glob("*.monitor.csv"))
     assert len(monitors) == n_envs
@@ -148,7 +151,7 @@ def test_smoke_run_writes_a_complete_run_folder(algo, tmp_path):
 
     if algo in ("sac", "td3"):
         assert (run / "replay_buffer.pkl").is_file()
-        assert len(list((run / "checkpoints").glob("model_replay_buffer_*_steps.pkl"))) == 1  # newest only
+        assert not list((run / "checkpoints").glob("*replay_buffer*"))  # one buffer, in the run folder
     else:
         assert cfg["normalize"] and n_envs == 2 and cfg["vec_env"] == "subproc"
         assert not (run / "replay_buffer.pkl").exists()
@@ -250,7 +253,7 @@ def test_resume_continues_timesteps_buffer_and_logs(base_run, tmp_path):
 def test_resume_picks_the_newest_checkpoint_when_it_is_newer(base_run, tmp_path):
     run = copy_run(base_run, tmp_path)
     (run / "model.zip").unlink()
-    (run / "replay_buffer.pkl").unlink()
+    (run / "model.json").unlink()  # replay_buffer.pkl stays: the newest checkpoint's buffer too
     ckpt = T.latest_model(run)
     assert ckpt.name == "model_200_steps.zip"
     T.main(

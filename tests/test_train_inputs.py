@@ -19,7 +19,7 @@ from dualarm_env import train_config as TC  # noqa: E402
 from dualarm_env.exceptions import ConfigError, OutputError  # noqa: E402
 
 ENV = "DualArmCarry-v0"
-TINY = ["--total-timesteps", "10", "--no-progress"]
+TINY = ["--total-timesteps", "10", "--hyperparams", "learning_starts=0", "--no-progress"]  # a run that would learn
 
 
 @pytest.fixture

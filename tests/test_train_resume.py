@@ -8,6 +8,8 @@ with zipfile and torch.load, not with SB3's loader.
 import fcntl
 import io
 import json
+import os
+import re
 import shutil
 import signal
 import zipfile
@@ -134,13 +136,19 @@ def test_a_truncated_model_zip_resumes_from_the_newest_intact_checkpoint(run, ca
     assert T.load_model("sac", run / "model.zip").num_timesteps == 200
 
 
-def test_a_truncated_replay_buffer_is_not_loaded_the_checkpoint_is(run, capsys):
+def test_a_truncated_replay_buffer_is_not_loaded_the_newest_model_resumes_with_an_empty_one(run, capsys):
+    # the run folder keeps one buffer, listed by model.zip and the newest checkpoint (both at 200);
+    # the older checkpoint (104) is intact without one: the newer model wins, the damaged buffer is not loaded
     truncate(run / "replay_buffer.pkl")
     resume(run, "--total-timesteps", "216", *QUIET)
-    assert "replay_buffer.pkl has" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert f"warning: resuming {run / 'model.zip'} with an empty replay buffer: replay_buffer.pkl has" in err
+    cfg = yaml.safe_load((run / "config.yaml").read_text())
+    assert cfg["resumes"][-1]["model"] == str(run / "model.zip") and cfg["resumes"][-1]["timesteps"] == 200
     model = T.load_model("sac", run / "model.zip")
     model.load_replay_buffer(run / "replay_buffer.pkl")
-    assert model.num_timesteps == model.replay_buffer.size() == 216  # 200 from the checkpoint's buffer + 16
+    assert (model.num_timesteps, model.replay_buffer.size()) == (216, 16)  # 16 new transitions, none of the damaged
+    assert not list((run / "checkpoints").glob("unusable/*/*"))  # nothing newer than what was resumed
 
 
 def test_a_damaged_newest_checkpoint_is_set_aside_and_an_older_one_resumed(run, capsys):
@@ -154,8 +162,9 @@ def test_a_damaged_newest_checkpoint_is_set_aside_and_an_older_one_resumed(run, 
     assert len(moved) == 1 and not ckpt.exists()  # kept, but never taken for a save of this run again
     cfg = yaml.safe_load((run / "config.yaml").read_text())
     assert cfg["resumes"][-1]["timesteps"] == 104
-    # 104 has no replay buffer (only the newest checkpoint keeps one): said, and the run goes on
-    assert "no replay buffer beside" in err and T.load_model("sac", run / "model.zip").num_timesteps == 208
+    # 104 lists no replay buffer (only the newest save does): said, and the run goes on
+    assert "model_104_steps.zip with an empty replay buffer: it lists none" in err
+    assert T.load_model("sac", run / "model.zip").num_timesteps == 208
 
 
 def test_no_intact_save_is_a_clear_error_naming_each(run):
@@ -174,33 +183,53 @@ def test_a_save_cut_short_before_its_manifest_is_incomplete(run):
     assert T.latest_model(run) == run / "checkpoints" / "model_200_steps.zip"
 
 
-def test_a_final_save_cut_short_never_pairs_its_model_with_the_previous_buffer(run):
-    # kill -9 while the last save was copied to the run folder: model.zip already the new one,
-    # replay_buffer.pkl still the previous save's, no manifest yet. Before manifests such a mixed
-    # pair was loaded (a 264-step model with 200 transitions).
-    old_buffer = run.parent / "replay_buffer_200.pkl"
-    shutil.copy(run / "replay_buffer.pkl", old_buffer)
-    resume(run, "--total-timesteps", "264", *QUIET)
-    (run / "model.json").unlink()
-    shutil.copy(old_buffer, run / "replay_buffer.pkl")
+def test_a_save_cut_short_before_its_buffer_is_renamed_leaves_the_previous_save_with_its_buffer(run, monkeypatch):
+    # kill -9 after the save's manifest, before the new replay_buffer.pkl replaced the old one: the
+    # new save does not match its manifest, the previous one still matches the old buffer.
+    # Simulated for real: the rename of the buffer raises, as a kill there would stop the trainer.
+    class Killed(BaseException):
+        pass
+
+    replace = os.replace
+
+    def kill_at_the_buffer(src, dst):
+        if Path(dst).name == "replay_buffer.pkl":
+            raise Killed
+        replace(src, dst)
+
+    monkeypatch.setattr(os, "replace", kill_at_the_buffer)
+    with pytest.raises(Killed):
+        resume(run, "--total-timesteps", "264", *QUIET)
+    monkeypatch.setattr(os, "replace", replace)
+    cut = run / "checkpoints" / "model_264_steps.zip"
+    assert re.match(r"replay_buffer\.pkl (has \d+ bytes|is not the file that was saved)", L.save_problem(cut) or "")
+    assert L.save_problem(run / "model.zip") is None and L.zip_timesteps(run / "model.zip") == 200
     resume(run, "--total-timesteps", "280", *QUIET)
     cfg = yaml.safe_load((run / "config.yaml").read_text())
-    assert cfg["resumes"][-1]["model"] == str(run / "checkpoints" / "model_264_steps.zip")
+    assert cfg["resumes"][-1]["model"] == str(run / "model.zip") and cfg["resumes"][-1]["timesteps"] == 200
+    assert list((run / "checkpoints" / "unusable").glob("*/model_264_steps.zip"))  # set aside, not resumed
     model = T.load_model("sac", run / "model.zip")
     model.load_replay_buffer(run / "replay_buffer.pkl")
-    assert model.num_timesteps == model.replay_buffer.size() == 280
+    assert model.num_timesteps == model.replay_buffer.size() == 280  # the 200 saved transitions went on
 
 
 # ------------------------------------------------------------------------------ older run folders
 def test_a_run_folder_from_before_manifests_resumes_and_gets_one(run, capsys):
+    # as the trainer wrote it then: no manifests, the newest checkpoint's buffer beside it
     for p in [run / "model.json", *(run / "checkpoints").glob("*.json")]:
         p.unlink()
+    legacy = run / "checkpoints" / "model_replay_buffer_200_steps.pkl"
+    shutil.copy(run / "replay_buffer.pkl", legacy)
     truncate(run / "model.zip")  # found by reading the zip: no manifest to compare with
     resume(run, "--total-timesteps", "208", *QUIET)
     assert "not a readable SB3 model" in capsys.readouterr().err
     cfg = yaml.safe_load((run / "config.yaml").read_text())
     assert cfg["resumes"][-1]["model"] == str(run / "checkpoints" / "model_200_steps.zip")
     assert L.has_manifests(run) and L.save_problem(run / "model.zip") is None
+    model = T.load_model("sac", run / "model.zip")
+    model.load_replay_buffer(run / "replay_buffer.pkl")
+    assert model.num_timesteps == model.replay_buffer.size() == 208  # the checkpoint's own buffer was loaded
+    assert not legacy.exists()  # from now on the run folder keeps one buffer
 
 
 # ------------------------------------------------------------------------------ one trainer per run folder

@@ -108,12 +108,18 @@ def wait_for_a_new_checkpoint(t: Trainer, run: Path) -> int:
     return new
 
 
+def replay_buffer(model_zip: Path) -> Path | None:
+    """The replay buffer a save's manifest lists (the run folder's one buffer, or none), read as JSON here."""
+    entry = json.loads(L.manifest_path(model_zip).read_text())["files"].get("replay_buffer")
+    return None if entry is None else model_zip.parent / entry["name"]
+
+
 def counts(model_zip: Path) -> tuple[int, int | None]:
     """(timesteps in the zip, transitions in the replay buffer saved with it), read without the trainer."""
     with zipfile.ZipFile(model_zip) as z:
         steps = json.loads(z.read("data"))["num_timesteps"]
-    replay = L.companions(model_zip)[0]
-    if not replay.exists():
+    replay = replay_buffer(model_zip)
+    if replay is None:
         return steps, None
     with open(replay, "rb") as f:
         rb = pickle.load(f)
@@ -186,7 +192,7 @@ def test_a_second_ctrl_c_while_saving_leaves_a_run_that_resumes(tmp_path, traine
     assert t.finish() == 0, t.output()[-3000:]
     assert t.resumed()[1] == last
     for save, (steps, transitions) in snapshot(run).items():  # every save: the final one, every checkpoint
-        assert transitions in (None, steps), save  # None: an older checkpoint, its buffer deleted
+        assert transitions in (None, steps), save  # None: an older checkpoint, the buffer taken over by a newer save
 
 
 def test_sigterm_saves_then_exits_143_and_a_late_ctrl_c_changes_nothing(tmp_path, trainers):
