@@ -138,6 +138,42 @@ MODULES: dict[str, Module] = {
     "episodes": Module(
         "dualarm_env/benchmark_episodes.py", _BENCHMARK_TESTS, ("run_episode",), overlay=_BENCHMARK_FILES
     ),
+    # 2026-12-19: the modules of the ten behaviours results/mutation.md's second section pins
+    "residual": Module("dualarm_env/residual.py", ("tests/test_residual.py", "tests/test_mutation_residual.py"), ()),
+    "goal_env": Module(
+        "dualarm_env/goal_env.py",
+        ("tests/test_goal_env.py", "tests/test_mutation_success.py"),
+        (
+            "pose_errors",
+            "GoalConditionedCarry.goal_terms",
+            "GoalConditionedCarry.compute_reward",
+            "_goals",
+            "_transition_part",
+            "_one_info",
+        ),
+    ),
+    "seed_stats": Module(
+        "dualarm_env/seed_stats.py",
+        ("tests/test_seed_stats.py", "tests/test_mutation_stats.py"),
+        ("score_matrix", "_config_result", "_improvement", "analyse"),
+    ),
+    "sweep": Module(
+        "dualarm_env/sweep.py",
+        ("tests/test_sweep.py::test_seed_statistics_per_config_match_numpy", "tests/test_mutation_stats.py"),
+        ("summarize_configs", "_pooled"),
+    ),
+    "learned": Module(
+        "dualarm_env/learned.py", ("tests/test_learned.py", "tests/test_mutation_loading.py"), ("load_policy",)
+    ),
+    "train_config": Module(
+        "dualarm_env/train_config.py",
+        (
+            "tests/test_train_inputs.py",
+            "tests/test_train.py::test_env_config_preset_and_cli_precedence",
+            "tests/test_mutation_loading.py",
+        ),
+        ("_merge_env_kwargs",),
+    ),
 }
 
 RENDER_TESTS = (
