@@ -26,6 +26,7 @@ SCRIPTS = (
     "dualarm-constraint",
     "dualarm-workspace",
     "dualarm-video",
+    "dualarm-demos",
 )
 
 

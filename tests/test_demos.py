@@ -1,0 +1,155 @@
+"""dualarm-demos: Minari and LeRobot datasets of a policy's episodes, checked with Minari's own
+loader (load, recover the env, replay the recorded actions from the recorded seed) and by
+reading the LeRobot files back."""
+
+import json
+import signal
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from dualarm_env import demos
+from dualarm_env.lerobot_format import read_lerobot
+
+minari = pytest.importorskip("minari")
+pytest.importorskip("pyarrow")
+
+DATASET = "dualarm/default-cartesian-v0"
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demos")
+    result = demos.main(
+        ["--policy", "cartesian", "--episodes", "3", "--seed-base", "5", "--out", str(out), "--no-progress"]
+    )
+    return out, result
+
+
+def load(out, monkeypatch, dataset_id=DATASET):
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(out / "minari"))
+    return minari.load_dataset(dataset_id)
+
+
+def test_minari_round_trip_replays_bitwise(recorded, monkeypatch):
+    out, result = recorded
+    dataset = load(out, monkeypatch)
+    assert dataset.total_episodes == 3
+    assert dataset.total_steps == sum(len(ep.actions) for ep in result["episodes"])
+    meta = json.loads(dataset.storage.metadata["dualarm_env"])
+    assert meta["policy"] == "cartesian" and meta["seeds"] == [5, 6, 7] and meta["commit"]
+    env = dataset.recover_environment()
+    for stored, mine in zip(dataset.iterate_episodes(), result["episodes"]):
+        seed = dataset.storage.get_episode_metadata([stored.id])
+        assert next(iter(seed))["seed"] == mine.seed
+        obs, _ = env.reset(seed=mine.seed)
+        replayed = [obs]
+        for action in stored.actions:
+            obs, *_ = env.step(action)
+            replayed.append(obs)
+        assert np.array_equal(np.asarray(replayed), stored.observations)
+        assert np.array_equal(stored.observations, mine.obs) and np.array_equal(stored.actions, mine.actions)
+        assert stored.terminations[-1] and bool(stored.infos["is_success"][-1])
+        assert stored.infos["grasp_force"].shape == (len(stored.actions) + 1, 2)
+    env.close()
+
+
+def test_same_seeds_same_dataset(recorded, tmp_path):
+    _, first = recorded
+    again = demos.main(
+        [
+            "--policy",
+            "cartesian",
+            "--episodes",
+            "2",
+            "--seed-base",
+            "5",
+            "--out",
+            str(tmp_path),
+            "--no-progress",
+            "--formats",
+            "minari",
+        ]
+    )
+    for a, b in zip(first["episodes"], again["episodes"]):
+        assert (
+            np.array_equal(a.obs, b.obs)
+            and np.array_equal(a.actions, b.actions)
+            and np.array_equal(a.rewards, b.rewards)
+        )
+
+
+def test_lerobot_export_reads_back_with_the_recorded_counts(recorded):
+    out, result = recorded
+    data = read_lerobot(out / "lerobot")
+    episodes = result["episodes"]
+    lengths = [len(ep.actions) for ep in episodes]
+    assert data["info"]["codebase_version"] == "v3.0" and data["info"]["fps"] == 50
+    assert data["info"]["total_episodes"] == 3 and data["info"]["total_frames"] == sum(lengths)
+    assert data["episodes"]["length"] == lengths and data["episodes"]["seed"] == [5, 6, 7]
+    f = data["frames"]
+    assert np.array_equal(f["episode_index"], np.repeat(np.arange(3), lengths))
+    assert np.array_equal(f["frame_index"][: lengths[0]], np.arange(lengths[0]))
+    np.testing.assert_allclose(f["timestamp"][: lengths[0]], np.arange(lengths[0]) * 0.02, rtol=1e-6)
+    np.testing.assert_array_equal(
+        f["observation.state"], np.concatenate([ep.obs[:-1] for ep in episodes]).astype(np.float32)
+    )
+    np.testing.assert_array_equal(f["action"], np.concatenate([ep.actions for ep in episodes]))
+    assert f["next.done"].sum() == 3 and f["next.success"].sum() >= 3
+    stats = json.loads((out / "lerobot" / "meta" / "stats.json").read_text())
+    np.testing.assert_allclose(stats["action/mean"], f["action"].astype(float).mean(0), rtol=1e-9)
+    assert stats["action/count"] == [sum(lengths)]
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--episodes", "0"], "--episodes must be >= 1"),
+        (["--formats", "csv"], "expected a comma-separated list of minari, lerobot"),
+        (["--dataset-id", "no version"], "expected namespace/name-vN"),
+        (["--policy", "nope"], "unknown policy 'nope'"),
+    ],
+)
+def test_bad_input_is_refused_before_recording(args, message, tmp_path, capsys):
+    assert demos.cli([*args, "--out", str(tmp_path / "o"), "--no-progress"]) == 1
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "o" / "minari").exists()
+
+
+def test_an_existing_dataset_is_kept_unless_overwrite(recorded, capsys):
+    out, _ = recorded
+    before = (out / "lerobot" / "meta" / "info.json").read_text()
+    assert demos.cli(["--episodes", "1", "--seed-base", "5", "--out", str(out), "--no-progress"]) == 1
+    err = capsys.readouterr().err
+    assert "already exist" in err and "--overwrite" in err
+    assert (out / "lerobot" / "meta" / "info.json").read_text() == before
+
+
+def test_ctrl_c_writes_the_finished_episodes(tmp_path, monkeypatch):
+    # a real SIGINT once the first episode has finished (the progress bar says 1/...): far more
+    # episodes are asked for than can run between that line and the signal
+    out = tmp_path / "out"
+    cmd = [
+        sys.executable,
+        "-m",
+        "dualarm_env.demos",
+        "--episodes",
+        "400",
+        "--out",
+        str(out),
+        "--formats",
+        "minari,lerobot",
+    ]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, bufsize=0)
+    seen = ""
+    while "| 1/400" not in seen and proc.poll() is None:
+        seen += proc.stderr.read(1)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, seen + stderr
+    assert "Traceback" not in stderr and "the finished episodes were written" in stderr
+    dataset = load(out, monkeypatch)
+    assert 1 <= dataset.total_episodes < 400
+    assert read_lerobot(out / "lerobot")["info"]["total_episodes"] == dataset.total_episodes
