@@ -2,14 +2,23 @@
 
 ``import dualarm_env`` registers ``DualArmCarry-v0``; ``gymnasium.make("dualarm_env:DualArmCarry-v0")``
 works without the import.
+
+Layers, each importing only the ones below it (a test checks): ``sweep`` > ``evaluation``,
+``datasets`` > ``learning`` > ``views``, ``analysis`` > ``envs`` (``envs.carry``) > ``planning``,
+``control``, ``robot`` > ``common`` > ``exceptions``. The flat layout's module names
+(``dualarm_env.policies``, ``dualarm_env.learned``, ``python -m dualarm_env.benchmark``, ...)
+are aliases of their new homes (:mod:`dualarm_env._aliases`).
 """
 
 from gymnasium.envs.registration import WrapperSpec, register, registry
 
-from . import kinematics
-from .exceptions import ConfigError, DualArmError, IKNotConverged, InvalidInput, TrajectoryFileError
+from dualarm_env import _aliases
+from dualarm_env._version import __version__
+from dualarm_env.exceptions import ConfigError, DualArmError, IKNotConverged, InvalidInput, TrajectoryFileError
+from dualarm_env.robot import kinematics as kinematics
 
-__version__ = "0.1.0"
+_aliases.install()  # the flat layout's module names (dualarm_env.policies, ...) keep working
+
 
 __all__ = [
     "kinematics",
@@ -25,17 +34,17 @@ __all__ = [
 if "DualArmCarry-v0" not in registry:
     register(
         id="DualArmCarry-v0",
-        entry_point="dualarm_env.env:DualArmCarryEnv",
+        entry_point="dualarm_env.envs.carry.env:DualArmCarryEnv",
         max_episode_steps=250,
         # not a wrapper: tells the env its TimeLimit's length (the elapsed-time observation's horizon)
-        additional_wrappers=(WrapperSpec("sync_horizon", "dualarm_env.env:sync_horizon", {}),),
+        additional_wrappers=(WrapperSpec("sync_horizon", "dualarm_env.envs.carry.env:sync_horizon", {}),),
     )
 
 
 def __getattr__(name):
     # Import the env lazily so `from dualarm_env import kinematics` does not load Gymnasium's MuJoCo stack.
     if name == "DualArmCarryEnv":
-        from .env import DualArmCarryEnv
+        from dualarm_env.envs.carry.env import DualArmCarryEnv
 
         return DualArmCarryEnv
     raise AttributeError(f"module 'dualarm_env' has no attribute {name!r}")

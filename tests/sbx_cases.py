@@ -10,12 +10,13 @@ import pytest
 
 pytest.importorskip("sbx")
 
+from dualarm_env.train_config import parse_args, resolve_config  # noqa: E402
+from dualarm_env.train_schema import build_hyperparams  # noqa: E402
+
 from dualarm_env import learned as L  # noqa: E402
 from dualarm_env import sbx_backend as B  # noqa: E402
 from dualarm_env import train as T  # noqa: E402
 from dualarm_env.exceptions import ConfigError  # noqa: E402
-from dualarm_env.train_config import parse_args, resolve_config  # noqa: E402
-from dualarm_env.train_schema import build_hyperparams  # noqa: E402
 
 TINY = ["--hyperparams", "learning_starts=100", "--hyperparams", "batch_size=32",
         "--hyperparams", "policy_kwargs.net_arch=[32, 32]", "--hyperparams", "max_episode_steps=50"]  # fmt: skip
@@ -43,7 +44,6 @@ def test_a_sac_config_is_an_sbx_config_with_flax_activations():
 
 def test_every_activation_name_is_the_same_function_in_flax_as_in_torch():
     import torch
-
     from dualarm_env.train_schema import ACTIVATIONS
 
     x = np.linspace(-4, 4, 201, dtype=np.float32)

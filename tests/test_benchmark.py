@@ -24,10 +24,11 @@ import yaml
 pytest.importorskip("matplotlib")
 pytest.importorskip("stable_baselines3")
 
+from dualarm_env.layout import OBS  # noqa: E402
+
 from dualarm_env import benchmark as B  # noqa: E402
 from dualarm_env import benchmark_episodes, learned  # noqa: E402
 from dualarm_env.exceptions import OutputError  # noqa: E402
-from dualarm_env.layout import OBS  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -506,7 +507,7 @@ def test_shipped_policy_by_name_from_anywhere_without_the_trainer(tmp_path):
         "import sys; from dualarm_env.benchmark import cli; "
         "rc = cli(['--policies', 'sac_master_lowpass,joint', '--episodes', '1', '--seed-base', '1000001', "
         "'--workers', '1', '--no-plots']); "
-        "assert 'dualarm_env.train' not in sys.modules; raise SystemExit(rc)"
+        "assert 'dualarm_env.learning.train' not in sys.modules; raise SystemExit(rc)"
     )
     r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=180)
     assert r.returncode == 0, r.stdout + r.stderr
@@ -802,8 +803,9 @@ class _Recorded(gym.Wrapper):
 
 
 def test_episode_record_has_the_jerk_ratio_accelerations_and_collisions():
-    from dualarm_env import metrics
     from dualarm_env.policies import QuinticJointPolicy
+
+    from dualarm_env import metrics
 
     counts = [0] * 300
     depths = [0.0] * 300
@@ -908,8 +910,9 @@ def test_time_jerk_row_takes_medians_over_the_successful_episodes():
 
 
 def test_jerk_is_measured_on_the_motion_not_the_noisy_observation():
-    from dualarm_env import metrics
     from dualarm_env.policies import QuinticJointPolicy
+
+    from dualarm_env import metrics
 
     env = _Recorded(B.make_env({"joint_noise_std": 0.0005}, 250), [0] * 300, [0.0] * 300)
     rec, _ = B.run_episode(env, QuinticJointPolicy(env), B.SEED_BASE + 1)
@@ -961,6 +964,6 @@ def test_interrupt_note_counts_what_the_partial_file_holds(tmp_path, monkeypatch
     monkeypatch.setattr(B, "write_csv", write_then_interrupt)
     monkeypatch.setattr(B, "run_jobs", fake_run_jobs)
     with pytest.raises(KeyboardInterrupt):
-        B._run_kept([{}], list(range(20)), 1, tmp_path, "episodes", ["policy", "seed"])
+        B.run_kept([{}], list(range(20)), 1, tmp_path, "episodes", ["policy", "seed"])
     assert len(read_csv(tmp_path / "episodes.partial.csv")) == 10
     assert "10 of 20 episodes had finished" in capsys.readouterr().err

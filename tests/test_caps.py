@@ -15,14 +15,14 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 import torch as th  # noqa: E402
+from dualarm_env.train_config import parse_args, resolve_config  # noqa: E402
+from dualarm_env.train_schema import ALGOS, OFF_POLICY, algo_parameters, build_hyperparams, load_config  # noqa: E402
 from stable_baselines3 import SAC  # noqa: E402
 
 from dualarm_env import caps as C  # noqa: E402
 from dualarm_env import learned as L  # noqa: E402
 from dualarm_env import train as T  # noqa: E402
 from dualarm_env.exceptions import ConfigError  # noqa: E402
-from dualarm_env.train_config import parse_args, resolve_config  # noqa: E402
-from dualarm_env.train_schema import ALGOS, OFF_POLICY, algo_parameters, build_hyperparams, load_config  # noqa: E402
 
 TINY = {"learning_starts": 100, "batch_size": 32, "buffer_size": 2000, "policy_kwargs": {"net_arch": [32, 32]}}
 

@@ -5,13 +5,13 @@ import math
 import mujoco
 import numpy as np
 import pytest
-
-from dualarm_env import model as M
 from dualarm_env.env import DualArmCarryEnv
-from dualarm_env.exceptions import InvalidInput
 from dualarm_env.layout import OBS
 from dualarm_env.policies import QuinticCartesianPolicy, QuinticJointPolicy
 from dualarm_env.tasks import pose_table
+
+from dualarm_env import model as M
+from dualarm_env.exceptions import InvalidInput
 
 TERMS = ("pos", "rot", "success", "action_rate", "joint_jerk", "internal_force", "drop", "collision")
 
@@ -305,7 +305,7 @@ def test_bad_knob_values_are_named(kwargs, match):
 
 
 def test_rest_dwell_in_steps_rounds_up():
-    assert DualArmCarryEnv(rest_dwell=0.1)._dwell_needed == 5
-    assert DualArmCarryEnv(rest_dwell=0.11)._dwell_needed == 6
-    assert DualArmCarryEnv(rest_dwell=0.0)._dwell_needed == 1
-    assert math.isclose(DualArmCarryEnv(frame_skip=10, rest_dwell=0.1)._dwell_needed, 10)
+    assert DualArmCarryEnv(rest_dwell=0.1).dwell_steps == 5
+    assert DualArmCarryEnv(rest_dwell=0.11).dwell_steps == 6
+    assert DualArmCarryEnv(rest_dwell=0.0).dwell_steps == 1
+    assert math.isclose(DualArmCarryEnv(frame_skip=10, rest_dwell=0.1).dwell_steps, 10)

@@ -9,9 +9,9 @@ import sys
 
 import numpy as np
 import pytest
+from dualarm_env.lerobot_format import read_lerobot
 
 from dualarm_env import demos
-from dualarm_env.lerobot_format import read_lerobot
 
 minari = pytest.importorskip("minari")
 pytest.importorskip("pyarrow")

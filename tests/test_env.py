@@ -8,9 +8,9 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
+from dualarm_env.env import ACTION_MODES, DualArmCarryEnv
 
 import dualarm_env  # noqa: F401  (registers the env)
-from dualarm_env.env import ACTION_MODES, DualArmCarryEnv
 from dualarm_env.exceptions import ConfigError
 
 

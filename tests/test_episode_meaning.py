@@ -4,11 +4,10 @@ and checked against hand-computed values."""
 
 import math
 
+import dualarm_env.env as env_module
 import mujoco
 import numpy as np
 import pytest
-
-import dualarm_env.env as env_module
 from dualarm_env.env import DualArmCarryEnv
 from dualarm_env.layout import OBS
 from dualarm_env.tasks import pose_table

@@ -4,13 +4,10 @@ independent (scipy) reference, HER relabelling, Gymnasium's checker, SAC + HerRe
 import math
 import warnings
 
+import dualarm_env.layout
 import gymnasium as gym
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
-
-import dualarm_env.layout
-from dualarm_env.exceptions import InvalidInput
 from dualarm_env.goal_env import (
     GOAL_FIELDS,
     GOAL_TERMS,
@@ -22,6 +19,9 @@ from dualarm_env.goal_env import (
 )
 from dualarm_env.layout import OBS
 from dualarm_env.tasks import pose_table
+from scipy.spatial.transform import Rotation
+
+from dualarm_env.exceptions import InvalidInput
 
 
 def reference_goal_terms(params, achieved, desired, info):

@@ -3,11 +3,11 @@
 import gymnasium as gym
 import numpy as np
 import pytest
+from dualarm_env.env import DualArmCarryEnv
+from dualarm_env.params import COM_OFFSET_LIMIT, PAYLOAD_MASS_LIMITS
 
 import dualarm_env  # noqa: F401  (registers the env)
-from dualarm_env.env import DualArmCarryEnv
 from dualarm_env.exceptions import InvalidInput, ResetNeeded
-from dualarm_env.params import COM_OFFSET_LIMIT, PAYLOAD_MASS_LIMITS
 
 
 def test_step_before_reset_says_so():
@@ -170,9 +170,8 @@ def test_scripted_policy_inputs_are_checked():
 
 
 def test_scripted_policy_on_vector_envs():
-    from stable_baselines3.common.vec_env import DummyVecEnv
-
     from dualarm_env.policies import QuinticJointPolicy
+    from stable_baselines3.common.vec_env import DummyVecEnv
 
     venv = DummyVecEnv([lambda: gym.make("DualArmCarry-v0")] * 2)
     policy = QuinticJointPolicy(venv)

@@ -5,9 +5,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from dualarm_env.learned import load_policy
 
 from dualarm_env import demos, imitation
-from dualarm_env.learned import load_policy
 
 pytest.importorskip("minari")
 pytest.importorskip("stable_baselines3")

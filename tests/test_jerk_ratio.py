@@ -9,8 +9,6 @@ import math
 
 import numpy as np
 import pytest
-
-from dualarm_env.exceptions import InvalidInput
 from dualarm_env.metrics import (
     first_step_acceleration,
     jerk_ratio,
@@ -19,6 +17,8 @@ from dualarm_env.metrics import (
     rms_joint_jerk,
     sampled_quintic,
 )
+
+from dualarm_env.exceptions import InvalidInput
 
 RNG_SEED = 20261213
 

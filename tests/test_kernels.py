@@ -9,12 +9,13 @@ including near-singular Jacobians (damped inverse, residual scaling) and saturat
 import mujoco
 import numpy as np
 import pytest
+from dualarm_env.env import DualArmCarryEnv
 
 import dualarm_env  # noqa: F401  (registers the env)
 from dualarm_env import kernels
 from dualarm_env import layout as L
 from dualarm_env import projection as P
-from dualarm_env.env import DualArmCarryEnv
+from dualarm_env.envs.carry import measure
 
 # Joints at which an arm's Jacobian is singular (q2 = 0, q4 = 0, q5 = +-pi/2; found by a scan of
 # sigma_min at the home pose), by index into the 12 joint angles.
@@ -24,7 +25,7 @@ SINGULAR = [(1, 0.0), (3, 0.0), (4, np.pi / 2), (7, 0.0), (9, 0.0), (10, -np.pi 
 def test_numba_compiles_the_kernels():
     """CI must exercise the compiled path, not the plain-Python fallback."""
     assert kernels.HAVE_NUMBA
-    assert hasattr(kernels.joint_rates, "signatures") and hasattr(kernels.observe, "signatures")
+    assert hasattr(kernels.joint_rates, "signatures") and hasattr(measure.observe, "signatures")
 
 
 def test_jacobi_svd_matches_lapack():

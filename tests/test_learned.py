@@ -108,7 +108,7 @@ def an_obs(seed=3):
 def test_importing_learned_imports_neither_the_trainer_nor_sb3():
     code = (
         "import sys, dualarm_env.learned as L; assert L.shipped_policies(); "
-        "bad = [m for m in sys.modules if m == 'dualarm_env.train' "
+        "bad = [m for m in sys.modules if m == 'dualarm_env.learning.train' "
         "or m.startswith(('stable_baselines3', 'torch'))]; "
         "assert not bad, bad"
     )

@@ -4,14 +4,14 @@ import math
 
 import numpy as np
 import pytest
-
-from dualarm_env.exceptions import InvalidInput
 from dualarm_env.metrics import (
     log_dimensionless_jerk,
     mean_squared_action_change,
     rms_joint_jerk,
     smoothness_report,
 )
+
+from dualarm_env.exceptions import InvalidInput
 
 LDLJ_MIN_JERK = -math.log(720 / 1.875**2)  # = -ln(204.8) ~ -5.322
 

@@ -16,7 +16,7 @@ def test_checked_in_assets_are_regenerated_exactly(tmp_path):
     M.write_assets(tmp_path)
     for name in ("dualarm.xml", "scene.xml"):
         assert (tmp_path / name).read_text() == (M.ASSETS_DIR / name).read_text(), (
-            f"{name} is stale: run `python -m dualarm_env.model`"
+            f"{name} is stale: run `python -m dualarm_env.robot.model`"
         )
 
 

@@ -15,11 +15,12 @@ import pytest
 
 pytest.importorskip("pettingzoo")
 
-import dualarm_env
-from dualarm_env.exceptions import InvalidInput, ResetNeeded
 from dualarm_env.layout import OBS
 from dualarm_env.multiagent import AGENT_OBS, AGENTS, SHARED_FIELDS, DualArmCarryParallel, JointActionEnv
 from dualarm_env.tasks import pose_table
+
+import dualarm_env
+from dualarm_env.exceptions import InvalidInput, ResetNeeded
 
 ARM_PREFIX = {"master": "left/", "slave": "right/"}  # MuJoCo's names of each agent's arm
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "train_multiagent.py"

@@ -9,12 +9,12 @@ import math
 import gymnasium as gym
 import numpy as np
 import pytest
-
-from dualarm_env import metrics
 from dualarm_env.benchmark_episodes import make_env, run_episode
 from dualarm_env.benchmark_report import METRICS, markdown_table, summarize, wilson_interval
 from dualarm_env.layout import OBS
 from dualarm_env.policies import QuinticJointPolicy, RandomPolicy
+
+from dualarm_env import metrics
 
 SEED = 1_000_000  # the benchmark's first seed: the joint policy succeeds on it (tests/test_benchmark.py)
 

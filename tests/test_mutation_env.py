@@ -10,13 +10,13 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
+from dualarm_env.env import DualArmCarryEnv, sync_horizon
+from dualarm_env.layout import OBS
+from dualarm_env.tasks import pose_table
 from gymnasium.wrappers import TimeLimit
 
 import dualarm_env  # noqa: F401  (registers DualArmCarry-v0)
-from dualarm_env.env import DualArmCarryEnv, sync_horizon
 from dualarm_env.exceptions import InvalidInput, ResetNeeded
-from dualarm_env.layout import OBS
-from dualarm_env.tasks import pose_table
 
 
 @pytest.fixture(scope="module")

@@ -5,9 +5,9 @@ Each test names the mutant it kills; tests/test_metrics.py holds the measures to
 
 import numpy as np
 import pytest
+from dualarm_env.metrics import log_dimensionless_jerk, mean_squared_action_change, rms_joint_jerk
 
 from dualarm_env.exceptions import InvalidInput
-from dualarm_env.metrics import log_dimensionless_jerk, mean_squared_action_change, rms_joint_jerk
 
 
 def test_the_minimum_number_of_samples_is_enough():

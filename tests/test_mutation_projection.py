@@ -10,9 +10,9 @@ import warnings
 
 import numpy as np
 import pytest
+from dualarm_env.env import DualArmCarryEnv
 
 from dualarm_env import projection as P
-from dualarm_env.env import DualArmCarryEnv
 
 SINGULAR = np.diag([2.0, 1.0, 0.5, 0.3, 0.2, 0.0])
 WELL = np.diag([2.0, 1.0, 0.5, 0.3, 0.2, 0.1])  # sigma_min 0.1 > eps 0.02: no damping, cond 20

@@ -8,7 +8,6 @@ out as numbers (65 = 52 fixed entries + a 6-entry command + a 6-entry base actio
 
 import numpy as np
 import pytest
-
 from dualarm_env.env import DualArmCarryEnv
 from dualarm_env.layout import OBS
 from dualarm_env.policies import QuinticCartesianPolicy, QuinticJointPolicy

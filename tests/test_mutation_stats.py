@@ -15,7 +15,7 @@ import pytest
 import scipy.stats
 
 from dualarm_env import seed_stats as S
-from dualarm_env import sweep as SW
+from dualarm_env.sweep import command as SW
 
 # jerk ratios per run and episode seed (None: undefined); success and time are defined everywhere
 JERK = {

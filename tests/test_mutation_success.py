@@ -15,13 +15,13 @@ Written for the mutations of 2026-12-19 (``results/mutation.md``) that no other 
 import mujoco
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
-
-from dualarm_env import model as M
 from dualarm_env.env import DualArmCarryEnv
 from dualarm_env.goal_env import TRANSITION_TERMS, make_goal_env
 from dualarm_env.layout import OBS
 from dualarm_env.tasks import pose_table
+from scipy.spatial.transform import Rotation
+
+from dualarm_env import model as M
 
 
 def _pose(i):

@@ -9,9 +9,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from dualarm_env.trajectory import read_trajectory_file
 
 from dualarm_env import paper
-from dualarm_env.trajectory import read_trajectory_file
 
 REPO = Path(__file__).resolve().parents[1]
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

@@ -7,13 +7,13 @@ import os
 import gymnasium as gym
 import numpy as np
 import pytest
+from dualarm_env.env import DualArmCarryEnv
+from dualarm_env.layout import OBS
+from dualarm_env.params import PARAM_NAMES, EnvParams
 
 import dualarm_env  # noqa: F401  (registers the env)
 from dualarm_env import config as C
-from dualarm_env.env import DualArmCarryEnv
 from dualarm_env.exceptions import ConfigError, InvalidInput
-from dualarm_env.layout import OBS
-from dualarm_env.params import PARAM_NAMES, EnvParams
 
 
 def test_shipped_presets_resolve_by_name_from_any_directory(tmp_path, monkeypatch):

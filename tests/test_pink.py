@@ -12,6 +12,7 @@ pytest.importorskip("stable_baselines3")
 pytest.importorskip("pink")
 
 import torch as th  # noqa: E402
+from dualarm_env.train_config import parse_args, resolve_config  # noqa: E402
 from pink import PinkActionNoise  # noqa: E402
 from stable_baselines3 import SAC  # noqa: E402
 from stable_baselines3.common.distributions import SquashedDiagGaussianDistribution  # noqa: E402
@@ -19,7 +20,6 @@ from stable_baselines3.common.distributions import SquashedDiagGaussianDistribut
 from dualarm_env import pink as P  # noqa: E402
 from dualarm_env import train as T  # noqa: E402
 from dualarm_env.exceptions import ConfigError  # noqa: E402
-from dualarm_env.train_config import parse_args, resolve_config  # noqa: E402
 
 
 def spectral_slope(x: np.ndarray, seg: int = 500) -> float:

@@ -3,10 +3,10 @@
 import gymnasium as gym
 import numpy as np
 import pytest
+from dualarm_env.policies import QuinticCartesianPolicy, QuinticJointPolicy, RandomPolicy
 
 import dualarm_env  # noqa: F401
 from dualarm_env.exceptions import InvalidInput
-from dualarm_env.policies import QuinticCartesianPolicy, QuinticJointPolicy, RandomPolicy
 
 
 def run_episode(env, policy, seed):

@@ -8,9 +8,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from dualarm_env.env import DualArmCarryEnv
 
 import dualarm_env  # noqa: F401
-from dualarm_env.env import DualArmCarryEnv
 from dualarm_env.exceptions import InvalidInput
 
 ROOT = Path(__file__).resolve().parents[1]

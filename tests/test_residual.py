@@ -9,12 +9,12 @@ import pickle
 import gymnasium as gym
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env
-
 from dualarm_env.env import DualArmCarryEnv
-from dualarm_env.exceptions import InvalidInput
 from dualarm_env.layout import OBS, obs_bounds, residual_slices
 from dualarm_env.policies import QuinticCartesianPolicy, QuinticJointPolicy
+from gymnasium.utils.env_checker import check_env
+
+from dualarm_env.exceptions import InvalidInput
 
 CASES = [("cartesian", "object", QuinticCartesianPolicy), ("joint", "master", QuinticJointPolicy)]
 

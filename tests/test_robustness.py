@@ -12,10 +12,11 @@ import pytest
 pytest.importorskip("matplotlib")
 pytest.importorskip("stable_baselines3")
 
-from dualarm_env import benchmark_episodes, learned  # noqa: E402
-from dualarm_env import robustness as R  # noqa: E402
 from dualarm_env.config import load_env_config  # noqa: E402
 from dualarm_env.params import PARAM_NAMES  # noqa: E402
+
+from dualarm_env import benchmark_episodes, learned  # noqa: E402
+from dualarm_env import robustness as R  # noqa: E402
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

@@ -15,10 +15,11 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
+from dualarm_env.train_schema import ALGOS, OFF_POLICY, SAC_FAMILY  # noqa: E402
+
 from dualarm_env import learned as L  # noqa: E402
 from dualarm_env import sbx_backend as B  # noqa: E402
 from dualarm_env.exceptions import ConfigError  # noqa: E402
-from dualarm_env.train_schema import ALGOS, OFF_POLICY, SAC_FAMILY  # noqa: E402
 
 
 def test_the_trainer_lists_sbx_without_importing_jax():

@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from dualarm_env.benchmark_report import EPISODE_FIELDS
 
 from dualarm_env import seed_stats as S
-from dualarm_env.benchmark_report import EPISODE_FIELDS
 from dualarm_env.exceptions import InvalidInput
 
 FIELDS = list(EPISODE_FIELDS) + [f for f in ("jerk_ratio", "collided") if f not in EPISODE_FIELDS]

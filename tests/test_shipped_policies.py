@@ -4,9 +4,9 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import yaml
+from dualarm_env.learned import POLICY_DIR, load_policy, shipped_policies
 
 import dualarm_env  # noqa: F401
-from dualarm_env.learned import POLICY_DIR, load_policy, shipped_policies
 
 pytest.importorskip("stable_baselines3")
 

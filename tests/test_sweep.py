@@ -31,11 +31,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from dualarm_env import sweep as S
 from dualarm_env.benchmark_report import wilson_interval
 from dualarm_env.config import load_yaml, parse_yaml
+
 from dualarm_env.exceptions import ConfigError
+from dualarm_env.sweep import command as S
 
 
 def _have(module: str) -> bool:
@@ -487,8 +487,10 @@ def test_sweep_on_a_cluster_survives_a_dead_worker_and_ctrl_c(cluster, tmp_path)
 
 def test_sweep_knows_every_trainer_algorithm():
     """sweep.py lists the algorithms without importing SB3; the list must match the trainer's."""
-    from dualarm_env import learned, sweep
     from dualarm_env.train_schema import ALGOS
+
+    from dualarm_env import learned
+    from dualarm_env.sweep import command as sweep
 
     assert set(sweep.ALGO_NAMES) == set(ALGOS) == set(learned.ALGO_NAMES)
     assert sweep.SweepSpec().algo_of("caps_residual") == "caps"

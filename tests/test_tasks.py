@@ -2,11 +2,11 @@
 
 import numpy as np
 import pytest
+from dualarm_env.trajectory import quat_to_mat
 
 from dualarm_env import kinematics as K
 from dualarm_env import model as M
 from dualarm_env import tasks
-from dualarm_env.trajectory import quat_to_mat
 
 
 @pytest.mark.parametrize("preset", sorted(tasks.TASK_PRESETS))

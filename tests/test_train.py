@@ -23,11 +23,12 @@ import yaml
 pytest.importorskip("stable_baselines3")
 pytest.importorskip("tensorboard")
 
+from dualarm_env.config import CONFIG_DIR, available, parse_yaml  # noqa: E402
+from dualarm_env.layout import OBS  # noqa: E402
+
 from dualarm_env import exceptions  # noqa: E402
 from dualarm_env import learned as L  # noqa: E402
 from dualarm_env import train as T  # noqa: E402
-from dualarm_env.config import CONFIG_DIR, available, parse_yaml  # noqa: E402
-from dualarm_env.layout import OBS  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 

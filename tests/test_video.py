@@ -10,9 +10,9 @@ import pytest
 pytest.importorskip("imageio")
 pytest.importorskip("imageio_ffmpeg")
 import imageio.v3 as iio  # noqa: E402
+from dualarm_env.benchmark_episodes import make_env, run_episode  # noqa: E402
 
 from dualarm_env import video as V  # noqa: E402
-from dualarm_env.benchmark_episodes import make_env, run_episode  # noqa: E402
 from dualarm_env.exceptions import OutputError  # noqa: E402
 
 SEED = 1_000_000  # the benchmark's first episode

@@ -31,7 +31,7 @@ What it does, per module:
    numbers (CPU time included) to ``results.json`` in the work folder.
 
 One process, single-threaded BLAS/numba: the machine is shared. Compiled numba kernels
-(``dualarm_env/kernels.py``) are out of scope: mutmut cannot mutate compiled code, and the
+(``dualarm_env/control/kernels.py``) are out of scope: mutmut cannot mutate compiled code, and the
 kernels are held to the numpy reference (``projection.py``) by ``tests/test_kernels.py``.
 """
 
@@ -80,7 +80,7 @@ _ENV_FUNCTIONS = tuple(
         # the step pipeline: validate -> project -> simulate -> observe -> grip -> reward -> end
         "step",
         "_check_action",
-        "_joint_rates",
+        "joint_rates",
         "_ref_kinematics",
         "_observe",
         "_physics_error",
@@ -113,35 +113,35 @@ _BENCHMARK_TESTS = (
     "tests/test_benchmark.py::test_counts_tell_successes_from_grasp_breaks_and_time_limits",
 )
 _BENCHMARK_FILES = (  # not committed yet: the working tree's
-    "dualarm_env/benchmark.py",
-    "dualarm_env/benchmark_episodes.py",
-    "dualarm_env/benchmark_report.py",
+    "dualarm_env/evaluation/benchmark.py",
+    "dualarm_env/evaluation/episodes.py",
+    "dualarm_env/evaluation/report.py",
     "tests/test_benchmark.py",
 )
 
 MODULES: dict[str, Module] = {
-    "env": Module("dualarm_env/env.py", (*_ENV_TESTS, "tests/test_mutation_env.py"), _ENV_FUNCTIONS),
+    "env": Module("dualarm_env/envs/carry/env.py", (*_ENV_TESTS, "tests/test_mutation_env.py"), _ENV_FUNCTIONS),
     "projection": Module(
-        "dualarm_env/projection.py",
+        "dualarm_env/control/projection.py",
         ("tests/test_projection.py", "tests/test_kernels.py", "tests/test_mutation_projection.py"),
         (),
     ),
-    "metrics": Module("dualarm_env/metrics.py", ("tests/test_metrics.py", "tests/test_mutation_metrics.py"), ()),
+    "metrics": Module("dualarm_env/evaluation/metrics.py", ("tests/test_metrics.py", "tests/test_mutation_metrics.py"), ()),
     # the benchmark's counting: an episode -> its record (success, grasp break, ...), records ->
     # the summary row (counts, rate, Wilson interval, means)
     "benchmark": Module(
-        "dualarm_env/benchmark_report.py",
+        "dualarm_env/evaluation/report.py",
         _BENCHMARK_TESTS,
-        ("wilson_interval", "_mean_std", "summarize"),
+        ("wilson_interval", "mean_std", "summarize"),
         overlay=_BENCHMARK_FILES,
     ),
     "episodes": Module(
-        "dualarm_env/benchmark_episodes.py", _BENCHMARK_TESTS, ("run_episode",), overlay=_BENCHMARK_FILES
+        "dualarm_env/evaluation/episodes.py", _BENCHMARK_TESTS, ("run_episode",), overlay=_BENCHMARK_FILES
     ),
     # 2026-12-19: the modules of the ten behaviours results/mutation.md's second section pins
-    "residual": Module("dualarm_env/residual.py", ("tests/test_residual.py", "tests/test_mutation_residual.py"), ()),
+    "residual": Module("dualarm_env/envs/carry/residual.py", ("tests/test_residual.py", "tests/test_mutation_residual.py"), ()),
     "goal_env": Module(
-        "dualarm_env/goal_env.py",
+        "dualarm_env/views/goal_env.py",
         ("tests/test_goal_env.py", "tests/test_mutation_success.py"),
         (
             "pose_errors",
@@ -153,20 +153,20 @@ MODULES: dict[str, Module] = {
         ),
     ),
     "seed_stats": Module(
-        "dualarm_env/seed_stats.py",
+        "dualarm_env/evaluation/seed_stats.py",
         ("tests/test_seed_stats.py", "tests/test_mutation_stats.py"),
         ("score_matrix", "_config_result", "_improvement", "analyse"),
     ),
     "sweep": Module(
-        "dualarm_env/sweep.py",
+        "dualarm_env/sweep/command.py",
         ("tests/test_sweep.py::test_seed_statistics_per_config_match_numpy", "tests/test_mutation_stats.py"),
         ("summarize_configs", "_pooled"),
     ),
     "learned": Module(
-        "dualarm_env/learned.py", ("tests/test_learned.py", "tests/test_mutation_loading.py"), ("load_policy",)
+        "dualarm_env/learning/loading.py", ("tests/test_learned.py", "tests/test_mutation_loading.py"), ("load_policy",)
     ),
     "train_config": Module(
-        "dualarm_env/train_config.py",
+        "dualarm_env/learning/config.py",
         (
             "tests/test_train_inputs.py",
             "tests/test_train.py::test_env_config_preset_and_cli_precedence",

@@ -1,5 +1,5 @@
 """Launcher of the trainer, for a clone: ``python train/train.py ...`` is ``dualarm-train ...``."""
 
-from dualarm_env.train import cli
+from dualarm_env.learning.train import cli
 
 raise SystemExit(cli())

@@ -1,0 +1,1 @@
+"""The paper's analysis reproduced (paper) and the task workspace study (workspace)."""

@@ -1,0 +1,1 @@
+"""What every layer uses: atomic file writes (io), the one YAML loader and config-name resolution (config), provenance of results, the one CLI wrapper (cli). Imports nothing of the package but exceptions."""

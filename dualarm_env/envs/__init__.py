@@ -1,0 +1,1 @@
+"""The dual-arm environments. ``envs.carry`` is the carry task (``DualArmCarry-v0``): the env, its parameters, task distribution, observation layout, checks, scripted planners and the residual base."""

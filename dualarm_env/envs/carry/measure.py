@@ -1,0 +1,183 @@
+"""Compiled per-step measurements of ``DualArmCarry-v0``: the observation and the values the
+reward and the end conditions read, in one pass over MuJoCo's state (:func:`observe`).
+
+Compiled with :func:`dualarm_env.control.kernels.jit`; the env's public ``grasp_wrenches``,
+``internal_force`` and ``grasp_error`` are the numpy reference, held to these to 1e-9 by the
+tests. The observation and measurement slots are named in :mod:`dualarm_env.envs.carry.layout`.
+Quaternions are (w, x, y, z), MuJoCo's order.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from dualarm_env.control.kernels import jit
+from dualarm_env.envs.carry.layout import (
+    MEAS_ACTION_RATE,
+    MEAS_DP,
+    MEAS_DR,
+    MEAS_F_INT,
+    MEAS_FORCE_L,
+    MEAS_FORCE_R,
+    MEAS_GRASP_POS,
+    MEAS_GRASP_ROT,
+    MEAS_JERK_SQ,
+    MEAS_OBSERVED,
+    MEAS_POS_ERR,
+    MEAS_ROT_ERR,
+    MEAS_SIZE,
+    MEAS_TORQUE_L,
+    MEAS_TORQUE_R,
+    OBS_COMMAND,
+    OBS_ELAPSED,
+    OBS_MEAS,
+    OBS_OBJECT,
+    OBS_Q,
+    OBS_QD,
+)
+
+__all__ = ["observe", "MEAS_SIZE"]
+
+
+@jit
+def _norm3(x, i):
+    return math.sqrt(x[i] * x[i] + x[i + 1] * x[i + 1] + x[i + 2] * x[i + 2])
+
+
+@jit
+def observe(
+    f,
+    p_l,
+    R_l,
+    p_r,
+    R_r,
+    rel0_R,
+    rel0_p,
+    both_ok,
+    qpos,
+    qvel,
+    obj,
+    goal_pos,
+    goal_quat,
+    frac,
+    command,
+    action,
+    prev_action,
+    q_hist,
+    slot,
+    jerk_coef,
+    warnings,
+    lo,
+    hi,
+    buf,
+    obs,
+    meas,
+):
+    """Measurements and the observation after a step.
+
+    ``f`` (12,): the two welds' forces on the hands (MuJoCo's ``efc_force`` rows: force, torque
+    of the left, then the right; the object gets their negatives). ``p``/``R``: measured tool
+    poses; ``rel0_R``/``rel0_p``: the hands' relative pose at reset; ``obj``: the object's qpos
+    address; ``frac``: elapsed fraction; ``command``: the (smoothed) action the step applied,
+    observed; ``action``, ``prev_action``: the agent's, for the action change. ``q_hist`` (4, 12): ring buffer of joint angles,
+    this step's go into row ``slot``; ``jerk_coef[slot]`` weights its rows into the third
+    difference over dt^3. ``warnings``: MuJoCo's warning counters. Writes ``meas``
+    (:data:`~dualarm_env.envs.carry.layout.MEAS_SIZE` entries, named ``MEAS_*`` in :mod:`dualarm_env.envs.carry.layout`),
+    the float64 observation ``buf`` (its goal entries are left as they are) and ``obs`` = ``buf`` clipped to ``[lo, hi]`` as float32.
+    Returns ``(qpos and qvel are finite, total warning count)``.
+    """
+    # goal error: position, and the rotation vector of goal * conj(q_obj) (mju_quat2Vel's wrap)
+    aw, ax, ay, az = goal_quat[0], goal_quat[1], goal_quat[2], goal_quat[3]
+    bw, bx, by, bz = qpos[obj + 3], qpos[obj + 4], qpos[obj + 5], qpos[obj + 6]
+    for i in range(3):
+        meas[MEAS_DP + i] = goal_pos[i] - qpos[obj + i]
+    w = aw * bw + ax * bx + ay * by + az * bz
+    x = -aw * bx + ax * bw - ay * bz + az * by
+    y = -aw * by + ax * bz + ay * bw - az * bx
+    z = -aw * bz - ax * by + ay * bx + az * bw
+    s = math.sqrt(x * x + y * y + z * z)
+    if s < 1e-15:
+        meas[MEAS_DR] = meas[MEAS_DR + 1] = meas[MEAS_DR + 2] = 0.0
+    else:
+        angle = 2.0 * math.atan2(s, w)
+        if angle > math.pi:
+            angle -= 2.0 * math.pi
+        k = angle / s
+        meas[MEAS_DR] = k * x
+        meas[MEAS_DR + 1] = k * y
+        meas[MEAS_DR + 2] = k * z
+    meas[MEAS_FORCE_L] = _norm3(f, 0)
+    meas[MEAS_FORCE_R] = _norm3(f, 6)
+    meas[MEAS_TORQUE_L] = _norm3(f, 3)
+    meas[MEAS_TORQUE_R] = _norm3(f, 9)
+    # internal force 0.5 (w_r - w_l) . u / |u| with w = -f on the object, u from left to right
+    u = np.empty(3)
+    for i in range(3):
+        u[i] = p_r[i] - p_l[i]
+    dist = _norm3(u, 0)
+    acc = 0.0
+    for i in range(3):
+        acc += (f[i] - f[6 + i]) * u[i]
+    meas[MEAS_F_INT] = 0.5 * acc / dist if dist > 0.0 else 0.0
+    if both_ok:  # grasp error: R_l^T (p_r - p_l) and R_l^T R_r against their values at reset
+        e = 0.0
+        for j in range(3):
+            acc = -rel0_p[j]
+            for i in range(3):
+                acc += R_l[i, j] * u[i]
+            e += acc * acc
+        meas[MEAS_GRASP_POS] = math.sqrt(e)
+        tr = 0.0  # trace(rel0_R^T R_l^T R_r)
+        for i in range(3):
+            for j in range(3):
+                acc = 0.0
+                for k in range(3):
+                    acc += R_l[k, i] * R_r[k, j]
+                tr += rel0_R[i, j] * acc
+        meas[MEAS_GRASP_ROT] = math.acos(min(1.0, max(-1.0, 0.5 * (tr - 1.0))))
+    else:
+        meas[MEAS_GRASP_POS] = 0.0
+        meas[MEAS_GRASP_ROT] = 0.0
+    meas[MEAS_POS_ERR] = _norm3(meas, MEAS_DP)
+    meas[MEAS_ROT_ERR] = _norm3(meas, MEAS_DR)
+    # observation (the table in DualArmCarryEnv's docstring)
+    finite = True
+    for i in range(12):
+        buf[OBS_Q + i] = qpos[i]
+        buf[OBS_QD + i] = qvel[i]
+    for i in range(7):
+        buf[OBS_OBJECT + i] = qpos[obj + i]
+    for i in range(qpos.shape[0]):
+        if not math.isfinite(qpos[i]):
+            finite = False
+    for i in range(qvel.shape[0]):
+        if not math.isfinite(qvel[i]):
+            finite = False
+    for i in range(MEAS_OBSERVED):
+        buf[OBS_MEAS + i] = meas[i]
+    buf[OBS_ELAPSED] = frac
+    for i in range(command.shape[0]):
+        buf[OBS_COMMAND + i] = command[i]
+    for i in range(buf.shape[0]):
+        obs[i] = min(max(buf[i], lo[i]), hi[i])
+    # smoothness: joint jerk by third differences of the history, and the action change
+    for i in range(12):
+        q_hist[slot, i] = qpos[i]
+    jsq = 0.0
+    for i in range(12):
+        acc = 0.0
+        for j in range(4):
+            acc += jerk_coef[slot, j] * q_hist[j, i]
+        jsq += acc * acc
+    meas[MEAS_JERK_SQ] = jsq
+    dsq = 0.0
+    for i in range(action.shape[0]):
+        d = action[i] - prev_action[i]
+        dsq += d * d
+    meas[MEAS_ACTION_RATE] = dsq
+    n_warn = 0
+    for i in range(warnings.shape[0]):
+        n_warn += warnings[i]
+    return finite, n_warn

@@ -1,0 +1,61 @@
+"""Residual action parametrisation: the agent's action corrects a scripted quintic carry.
+
+With ``residual_base="cartesian"`` (or ``"joint"``) the env holds the scripted planner of
+:mod:`dualarm_env.envs.carry.scripted` (:class:`~dualarm_env.envs.carry.scripted.QuinticCartesianPolicy` or
+:class:`~dualarm_env.envs.carry.scripted.QuinticJointPolicy`, with ``duration_scale=residual_duration_scale``).
+At reset it plans from the observation the agent gets; each step the command that reaches the
+projection is
+
+    u_t = clip(b_t + residual_scale * c_t, -1, 1)
+
+where ``b_t`` is the planner's action at the time since reset for the latest observation and
+``c_t`` the agent's (low-passed, when ``action_smoothing`` > 0) action. ``b_t`` and the plan's
+phase ``min(t / T_plan, 1)`` are appended to the observation (``layout.RESIDUAL_FIELDS``), so
+what the agent acts on determines the whole command: the policy stays Markov. A zero action
+gives the scripted carry itself (the test holds the two together), so what a residual policy
+adds is what was learned.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dualarm_env.envs.carry.layout import residual_slices
+from dualarm_env.envs.carry.scripted import QuinticCartesianPolicy, QuinticJointPolicy
+
+__all__ = ["ResidualBase", "BASE_POLICIES"]
+
+BASE_POLICIES = {"cartesian": QuinticCartesianPolicy, "joint": QuinticJointPolicy}
+
+
+class ResidualBase:
+    """The scripted carry under a residual action: plans at reset, writes its action into obs."""
+
+    def __init__(self, env, base: str, scale: float, duration_scale: float, n_act: int):
+        self.policy = BASE_POLICIES[base](env, duration_scale=duration_scale)
+        self.scale = float(scale)
+        sl = residual_slices(n_act)
+        self._base_sl, self._phase_i = sl["base_action"], sl["plan_phase"].start
+        self.base = np.zeros(n_act)  # b_t: the planner's action for the next step
+        self._plan: dict = {}
+
+    def start(self, obs: np.ndarray) -> None:
+        """Plan for the episode that starts at ``obs`` and fill its residual fields."""
+        self._plan = self.policy.plan(obs.astype(np.float64))
+        self.observe(obs, 0.0)
+
+    def observe(self, obs: np.ndarray, t: float) -> None:
+        """The planner's next action for ``obs`` at ``t`` [s] since reset, into ``obs`` (in place)."""
+        b = self.policy.act(obs.astype(np.float64), self._plan, t)
+        np.clip(b, -1.0, 1.0, out=self.base)
+        obs[self._base_sl] = self.base
+        obs[self._phase_i] = min(t / self._plan["T"], 1.0)
+
+    def command(self, c: np.ndarray) -> np.ndarray:
+        """``clip(b_t + scale * c_t, -1, 1)``: what the projection receives."""
+        return np.clip(self.base + self.scale * c, -1.0, 1.0)
+
+    @property
+    def duration(self) -> float:
+        """The current plan's duration [s]."""
+        return float(self._plan["T"])

@@ -1,0 +1,1 @@
+"""Training: the trainer (train), its configuration (config, schema), saves and loading of learned policies (loading), rl-baselines3-zoo files (zoo), behaviour cloning (imitation) and the algorithm variants (algos)."""
