@@ -1,4 +1,4 @@
-"""Train SAC on the two-agent view of ``DualArmCarry-v0`` (``dualarm_env.multiagent``).
+"""Train SAC on the two-agent view of ``DualArmCarry-v0`` (``dualarm_env.views.multiagent``).
 
 ``DualArmCarryParallel`` gives each arm to one PettingZoo agent: ``"master"`` (left) and
 ``"slave"`` (right), 6 joint rates each, one team reward. Stable-Baselines3 trains single-agent
@@ -38,8 +38,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from dualarm_env.io import atomic_write_bytes, atomic_write_text, ensure_writable
-from dualarm_env.multiagent import DualArmCarryParallel, JointActionEnv
+from dualarm_env.common.io import atomic_write_bytes, atomic_write_text, ensure_writable
+from dualarm_env.views.multiagent import DualArmCarryParallel, JointActionEnv
 
 
 @dataclass

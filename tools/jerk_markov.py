@@ -16,7 +16,7 @@ import gymnasium as gym
 import numpy as np
 
 import dualarm_env  # noqa: F401  (registers the env)
-from dualarm_env.layout import OBS
+from dualarm_env.envs.carry.layout import OBS
 
 
 def transitions(episodes: int = 60, steps: int = 100):

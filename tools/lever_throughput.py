@@ -20,7 +20,7 @@ from pathlib import Path
 
 import yaml
 
-from dualarm_env.io import atomic_write_text
+from dualarm_env.common.io import atomic_write_text
 
 
 def learning_rate_of(run: Path) -> tuple[float, int, dict]:

@@ -126,7 +126,9 @@ MODULES: dict[str, Module] = {
         ("tests/test_projection.py", "tests/test_kernels.py", "tests/test_mutation_projection.py"),
         (),
     ),
-    "metrics": Module("dualarm_env/evaluation/metrics.py", ("tests/test_metrics.py", "tests/test_mutation_metrics.py"), ()),
+    "metrics": Module(
+        "dualarm_env/evaluation/metrics.py", ("tests/test_metrics.py", "tests/test_mutation_metrics.py"), ()
+    ),
     # the benchmark's counting: an episode -> its record (success, grasp break, ...), records ->
     # the summary row (counts, rate, Wilson interval, means)
     "benchmark": Module(
@@ -139,7 +141,9 @@ MODULES: dict[str, Module] = {
         "dualarm_env/evaluation/episodes.py", _BENCHMARK_TESTS, ("run_episode",), overlay=_BENCHMARK_FILES
     ),
     # 2026-12-19: the modules of the ten behaviours results/mutation.md's second section pins
-    "residual": Module("dualarm_env/envs/carry/residual.py", ("tests/test_residual.py", "tests/test_mutation_residual.py"), ()),
+    "residual": Module(
+        "dualarm_env/envs/carry/residual.py", ("tests/test_residual.py", "tests/test_mutation_residual.py"), ()
+    ),
     "goal_env": Module(
         "dualarm_env/views/goal_env.py",
         ("tests/test_goal_env.py", "tests/test_mutation_success.py"),

@@ -22,9 +22,9 @@ import sys
 import time
 from pathlib import Path
 
-from dualarm_env.io import atomic_write_text
-from dualarm_env.sbx_backend import XLA_ONE_THREAD
-from dualarm_env.train_schema import ALGOS, build_hyperparams
+from dualarm_env.common.io import atomic_write_text
+from dualarm_env.learning.algos.sbx import XLA_ONE_THREAD
+from dualarm_env.learning.schema import ALGOS, build_hyperparams
 
 
 def _one(backend: str, gradient_steps: int, steps: int, seed: int) -> float:
@@ -34,8 +34,8 @@ def _one(backend: str, gradient_steps: int, steps: int, seed: int) -> float:
 
     import torch
 
-    from dualarm_env.train import build_envs
-    from dualarm_env.train_config import parse_args, resolve_config
+    from dualarm_env.learning.config import parse_args, resolve_config
+    from dualarm_env.learning.train import build_envs
 
     algo = "sbx_sac" if backend == "sbx" else "sac"
     argv = ["--algo", algo, "--config", "sac_lowpass", "--hyperparams", f"gradient_steps={gradient_steps}"]

@@ -17,9 +17,9 @@ import shutil
 import sys
 from pathlib import Path
 
-from dualarm_env import learned
-from dualarm_env.config import load_yaml
-from dualarm_env.io import atomic_write_text
+from dualarm_env.common.config import load_yaml
+from dualarm_env.common.io import atomic_write_text
+from dualarm_env.learning import loading as learned
 
 ASSETS = Path(learned.__file__).parent / "assets" / "policies"
 
@@ -78,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
         f"* env: `DualArmCarry-v0`, env_kwargs {cfg.get('env_kwargs')}",
         f"* training conditions: {args.conditions}" if args.conditions else "",
         "* files: `model.zip` (SB3; the optimisers' state cleared: for evaluation, not for resuming), "
-        f"`vecnormalize.pkl`, `config.yaml`, `eval_log.csv`; load with `dualarm_env.learned.load_policy({args.name!r})`",
+        f"`vecnormalize.pkl`, `config.yaml`, `eval_log.csv`; load with `dualarm_env.learning.loading.load_policy({args.name!r})`",
         "",
         "Evaluation during training (10 episodes on the eval env, seed + 10 000, deterministic; the "
         "shipped model is the final one):",

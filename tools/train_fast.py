@@ -19,8 +19,8 @@ import statistics
 import sys
 from pathlib import Path
 
-from dualarm_env.config import load_yaml
-from dualarm_env.io import atomic_write_text
+from dualarm_env.common.config import load_yaml
+from dualarm_env.common.io import atomic_write_text
 
 
 def first_at(rows: list[dict], threshold: float) -> dict | None:

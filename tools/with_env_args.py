@@ -15,8 +15,8 @@ from pathlib import Path
 
 import yaml
 
-from dualarm_env.config import load_yaml, parse_yaml
-from dualarm_env.io import atomic_write_text
+from dualarm_env.common.config import load_yaml, parse_yaml
+from dualarm_env.common.io import atomic_write_text
 
 
 def main(argv: list[str] | None = None) -> int:
