@@ -162,7 +162,7 @@ MODULES: dict[str, Module] = {
         ("score_matrix", "_config_result", "_improvement", "analyse"),
     ),
     "sweep": Module(
-        "dualarm_env/sweep/command.py",
+        "dualarm_env/sweep/results.py",
         ("tests/test_sweep.py::test_seed_statistics_per_config_match_numpy", "tests/test_mutation_stats.py"),
         ("summarize_configs", "_pooled"),
     ),
