@@ -78,10 +78,10 @@ try:  # object-oriented API: no pyplot, no display or backend switch needed (Agg
 except ImportError as exc:  # matplotlib is in the "test"/"train" extras, not a core dependency
     raise ImportError("dualarm_env.analysis.paper needs matplotlib: pip install 'dualarm-env[test]'") from exc
 
+from dualarm_env.common.transforms import quat_to_mat
 from dualarm_env.exceptions import InvalidInput
 from dualarm_env.planning.trajectory import (
     AkimaJointDriver,
-    quat_to_mat,
     quintic,
     read_trajectory_file,
     write_trajectory_file,

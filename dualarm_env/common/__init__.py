@@ -1,1 +1,1 @@
-"""What every layer uses: atomic file writes (io), the one YAML loader and config-name resolution (config), provenance of results, the one CLI wrapper (cli). Imports nothing of the package but exceptions."""
+"""What every layer uses: atomic file writes (io), the one YAML loader and config-name resolution (config), provenance of results, the one CLI wrapper (cli), the one rotation convention and its converters (transforms). Imports nothing of the package but exceptions."""

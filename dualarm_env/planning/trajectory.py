@@ -3,7 +3,9 @@
 * :func:`quintic` -- per-joint quintic polynomial with the semantics of Peter Corke's Robotics
   Toolbox ``jtraj`` (real-time units when given a time vector).
 * :func:`quintic_time_scaling` -- the same quintic as a path parameter s(t) in [0, 1].
-* Quaternion helpers. **All quaternions are (w, x, y, z), scalar first (MuJoCo order).**
+* Quaternion helpers (:func:`quat_mul`, :func:`quat_conj`, :func:`quat_slerp`, :func:`quat_to_mat`,
+  :func:`mat_to_quat`, :func:`quat_log`), re-exported from :mod:`dualarm_env.common.transforms`,
+  which states the convention: (w, x, y, z), MuJoCo's order; ``world_R_body`` matrices; w >= 0.
 * :class:`PoseInterpolator` -- straight line in position, slerp in orientation.
 * :class:`AkimaJointDriver` -- Akima spline through joint-angle knots, like the ADAMS
   ``AKISPL(time, 0, Spline_1, 0)`` motion driver, plus the trajectory text-file reader/writer.
@@ -21,6 +23,15 @@ from typing import NamedTuple
 import numpy as np
 from scipy.interpolate import Akima1DInterpolator
 
+from dualarm_env.common.transforms import (  # the quaternion helpers live there; re-exported here
+    check_quat,
+    mat_to_quat,
+    quat_conj,
+    quat_log,
+    quat_mul,
+    quat_slerp,
+    quat_to_mat,
+)
 from dualarm_env.exceptions import InvalidInput, TrajectoryFileError
 
 __all__ = [
@@ -83,19 +94,6 @@ def _times(name: str, t, min_len: int = 2) -> np.ndarray:
             f"{name} must be strictly increasing; got {name}[{k}]={float(t[k])!r}, {name}[{k + 1}]={float(t[k + 1])!r}"
         )
     return t
-
-
-def _quat(name: str, q, batched: bool = True, normalise: bool = True) -> np.ndarray:
-    """Quaternion(s) (w, x, y, z) of shape (..., 4) (or (4,) if not batched), optionally normalised."""
-    q = _array(name, q)
-    if q.ndim == 0 or q.shape[-1] != 4 or (not batched and q.ndim != 1):
-        raise InvalidInput(f"{name} must have shape {'(..., 4)' if batched else '(4,)'}; got shape {q.shape}")
-    if normalise:
-        norm = np.linalg.norm(q, axis=-1, keepdims=True)
-        if np.any(norm < 1e-12):
-            raise InvalidInput(f"{name} must be a non-zero quaternion; got {q.tolist()}")
-        q = q / norm
-    return q
 
 
 # ----------------------------------------------------------------------------------------------
@@ -178,130 +176,6 @@ def quintic_time_scaling(T, t):
 
 
 # ----------------------------------------------------------------------------------------------
-# quaternions (w, x, y, z)
-# ----------------------------------------------------------------------------------------------
-
-
-def quat_mul(a, b) -> np.ndarray:
-    """Hamilton product a * b of quaternions (w, x, y, z), shapes (..., 4) broadcast together.
-
-    Rotation-wise, a * b applies b first, then a. Inputs are not normalised.
-    """
-    a, b = _quat("a", a, normalise=False), _quat("b", b, normalise=False)
-    aw, ax, ay, az = np.moveaxis(a, -1, 0)
-    bw, bx, by, bz = np.moveaxis(b, -1, 0)
-    return np.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        axis=-1,
-    )
-
-
-def quat_conj(q) -> np.ndarray:
-    """Conjugate (w, -x, -y, -z) of quaternion(s) of shape (..., 4); the inverse for unit quaternions."""
-    q = _quat("q", q, normalise=False)
-    return q * np.array([1.0, -1.0, -1.0, -1.0])
-
-
-def quat_slerp(q0, q1, s) -> np.ndarray:
-    """Spherical linear interpolation from q0 (s = 0) to q1 (s = 1) along the shortest path.
-
-    Args:
-        q0, q1: quaternions (w, x, y, z), shape (4,); normalised here. If their dot product is
-            negative, q1 is replaced by -q1 (same rotation) so the path is the short one.
-        s: interpolation parameter, scalar or 1-D array; values outside [0, 1] extrapolate.
-
-    Returns:
-        Unit quaternion(s), shape (4,) for scalar s, else (len(s), 4). Nearly identical inputs
-        (4-D angle < 1e-9 rad) fall back to normalised linear interpolation.
-    """
-    q0 = _quat("q0", q0, batched=False)
-    q1 = _quat("q1", q1, batched=False)
-    s_arr = _array("s", s)
-    if s_arr.ndim > 1:
-        raise InvalidInput(f"s must be a scalar or 1-D; got shape {s_arr.shape}")
-    if np.dot(q0, q1) < 0:
-        q1 = -q1
-    # Angle between q0 and q1 on the 4-D unit sphere; atan2 form is accurate for tiny angles.
-    omega = 2.0 * np.arctan2(np.linalg.norm(q1 - q0), np.linalg.norm(q1 + q0))
-    s_col = np.atleast_1d(s_arr)[:, None]  # (N, 1)
-    if omega < 1e-9:
-        out = (1 - s_col) * q0 + s_col * q1
-        out /= np.linalg.norm(out, axis=-1, keepdims=True)
-    else:
-        # weights first, so s = 0 / s = 1 return q0 / q1 exactly
-        out = np.sin((1 - s_col) * omega) / np.sin(omega) * q0 + np.sin(s_col * omega) / np.sin(omega) * q1
-    return out[0] if s_arr.ndim == 0 else out
-
-
-def quat_to_mat(q) -> np.ndarray:
-    """Rotation matrix of quaternion(s) (w, x, y, z), shape (..., 4) -> (..., 3, 3); q is normalised."""
-    w, x, y, z = np.moveaxis(_quat("q", q), -1, 0)
-    R = np.stack(
-        [
-            1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-            2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-            2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
-        ],
-        axis=-1,
-    )  # fmt: skip
-    return R.reshape(R.shape[:-1] + (3, 3))
-
-
-def mat_to_quat(R, tol: float = 1e-6) -> np.ndarray:
-    """Unit quaternion (w, x, y, z) with w >= 0 of rotation matrix/matrices R, (..., 3, 3) -> (..., 4).
-
-    Shepperd's method: the quaternion is computed from the row belonging to its largest component,
-    so it is accurate for every rotation (including 180 deg). R must be a rotation within ``tol``
-    (max |R^T R - I| <= tol and det R > 0), else InvalidInput.
-    """
-    R = _array("R", R)
-    if R.ndim < 2 or R.shape[-2:] != (3, 3):
-        raise InvalidInput(f"R must have shape (..., 3, 3); got shape {R.shape}")
-    ortho_err = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(axis=(-2, -1))
-    if np.any(ortho_err > tol) or np.any(np.linalg.det(R) <= 0):
-        raise InvalidInput(
-            f"R must be a rotation matrix (orthonormal within {tol}, det > 0); "
-            f"got max |R^T R - I| = {ortho_err.max():.3g}, det = {np.linalg.det(R).min():.3g}"
-        )
-    m = lambda i, j: R[..., i, j]  # noqa: E731
-    tr = m(0, 0) + m(1, 1) + m(2, 2)
-    # Row k is proportional to (w, x, y, z) with factor 4 * q_k; the largest q_k is best conditioned.
-    rows = np.stack(
-        [
-            np.stack([1 + tr, m(2, 1) - m(1, 2), m(0, 2) - m(2, 0), m(1, 0) - m(0, 1)], -1),
-            np.stack([m(2, 1) - m(1, 2), 1 + 2 * m(0, 0) - tr, m(0, 1) + m(1, 0), m(0, 2) + m(2, 0)], -1),
-            np.stack([m(0, 2) - m(2, 0), m(0, 1) + m(1, 0), 1 + 2 * m(1, 1) - tr, m(1, 2) + m(2, 1)], -1),
-            np.stack([m(1, 0) - m(0, 1), m(0, 2) + m(2, 0), m(1, 2) + m(2, 1), 1 + 2 * m(2, 2) - tr], -1),
-        ],
-        axis=-2,
-    )  # (..., 4, 4)
-    k = np.argmax(np.stack([tr, m(0, 0), m(1, 1), m(2, 2)], -1), axis=-1)
-    q = np.take_along_axis(rows, k[..., None, None], axis=-2)[..., 0, :]
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    return np.where(q[..., :1] < 0, -q, q)
-
-
-def quat_log(q) -> np.ndarray:
-    """Rotation vector axis * angle [rad], angle in [0, pi], of quaternion(s) (..., 4) -> (..., 3).
-
-    q is normalised and taken with w >= 0 (q and -q are the same rotation).
-    """
-    q = _quat("q", q)
-    q = np.where(q[..., :1] < 0, -q, q)
-    w, v = q[..., 0], q[..., 1:]
-    vn = np.linalg.norm(v, axis=-1)
-    angle = 2.0 * np.arctan2(vn, w)
-    # angle / |v| -> 2 / w for small |v| (w ~ 1 there, so no division by zero).
-    factor = np.where(vn > 1e-12, angle / np.where(vn > 1e-12, vn, 1.0), 2.0 / w)
-    return v * factor[..., None]
-
-
-# ----------------------------------------------------------------------------------------------
 # Cartesian pose interpolation
 # ----------------------------------------------------------------------------------------------
 
@@ -338,8 +212,8 @@ class PoseInterpolator:
     def __init__(self, p0, quat0, p1, quat1):
         self.p0 = _array("p0", p0, shape=(3,))
         self.p1 = _array("p1", p1, shape=(3,))
-        self.quat0 = _quat("quat0", quat0, batched=False)
-        self.quat1 = _quat("quat1", quat1, batched=False)
+        self.quat0 = check_quat("quat0", quat0, batched=False)
+        self.quat1 = check_quat("quat1", quat1, batched=False)
         self.omega_total = quat_log(quat_mul(self.quat1, quat_conj(self.quat0)))  # (3,) [rad]
 
     def __call__(self, s, sd=0.0, sdd=0.0) -> PoseSample:

@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from dualarm_env.common.transforms import mat_to_quat
 from dualarm_env.robot import kinematics as K
 
 __all__ = [
@@ -78,15 +79,6 @@ HOME_OBJECT_POS = (0.38, 0.0, 0.32)  # [m] world position of the bar's centre in
 def _fmt(x) -> str:
     """Numbers with full float precision (repr), so the file encodes the D-H model exactly."""
     return " ".join(repr(float(v)) if v != 0 else "0" for v in np.ravel(x))
-
-
-def _mat_to_quat(R) -> np.ndarray:
-    """(w, x, y, z) of a rotation matrix; w >= 0."""
-    import mujoco
-
-    q = np.zeros(4)
-    mujoco.mju_mat2Quat(q, np.asarray(R, float).ravel())
-    return q if q[0] >= 0 else -q
 
 
 def object_T_hand(side: str) -> np.ndarray:
@@ -143,7 +135,7 @@ def _link_xml(arm: K.DHArm, i: int, indent: str) -> str:
 
 def _arm_xml(arm: K.DHArm, indent: str) -> str:
     pos = arm.world_T_base[:3, 3]
-    quat = _mat_to_quat(arm.world_T_base[:3, :3])
+    quat = mat_to_quat(arm.world_T_base[:3, :3], backend="mujoco")
     return "\n".join(
         [
             f'{indent}<body name="{arm.name}/base" pos="{_fmt(pos)}" quat="{_fmt(quat)}">',
@@ -295,8 +287,8 @@ def scene_xml() -> str:
     <body name="object" pos="{_fmt(obj_pos)}">
       <freejoint name="object"/>
       <geom name="object" type="box" size="{_fmt(hs)}" mass="{OBJECT["mass"]!r}" rgba="0.85 0.45 0.15 1"/>
-      <site name="object/left_grasp" pos="{_fmt(lT[:3, 3])}" quat="{_fmt(_mat_to_quat(lT[:3, :3]))}" size="0.006" group="3"/>
-      <site name="object/right_grasp" pos="{_fmt(rT[:3, 3])}" quat="{_fmt(_mat_to_quat(rT[:3, :3]))}" size="0.006" group="3"/>
+      <site name="object/left_grasp" pos="{_fmt(lT[:3, 3])}" quat="{_fmt(mat_to_quat(lT[:3, :3], backend="mujoco"))}" size="0.006" group="3"/>
+      <site name="object/right_grasp" pos="{_fmt(rT[:3, 3])}" quat="{_fmt(mat_to_quat(rT[:3, :3], backend="mujoco"))}" size="0.006" group="3"/>
     </body>
     <body name="goal" mocap="true" pos="{_fmt(obj_pos)}">
       <geom name="goal" type="box" size="{_fmt(hs)}" contype="0" conaffinity="0" group="1" rgba="0.2 0.8 0.3 0.3"/>

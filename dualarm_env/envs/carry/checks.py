@@ -6,13 +6,15 @@ from __future__ import annotations
 import math
 import os
 
-import mujoco
 import numpy as np
 
+from dualarm_env.common.transforms import mat_to_quat, quat_to_mat
+from dualarm_env.control import kernels
 from dualarm_env.envs.carry.params import COM_OFFSET_LIMIT, PAYLOAD_MASS_LIMITS
 from dualarm_env.exceptions import InvalidInput
 
 __all__ = [
+    "check_action",
     "validate_render",
     "payload_mass",
     "com_offset",
@@ -83,9 +85,9 @@ def vector(name: str, x, n: int) -> np.ndarray:
 
 
 def mat2quat(R) -> np.ndarray:
-    q = np.empty(4)
-    mujoco.mju_mat2Quat(q, np.ascontiguousarray(R).ravel())
-    return q
+    """The env's (w, x, y, z) of a rotation matrix: MuJoCo's ``mju_mat2Quat``, raw (no sign rule;
+    w > 0 anyway below 120 deg); what ``qpos``, the goal mocap and the observation carry."""
+    return mat_to_quat(R, canonical=False, backend="mujoco")
 
 
 def pose_from_7(name: str, x) -> np.ndarray:
@@ -95,7 +97,23 @@ def pose_from_7(name: str, x) -> np.ndarray:
         raise InvalidInput(f"{name} quaternion (w, x, y, z) must be non-zero, got {a[3:]}")
     T = np.eye(4)
     T[:3, 3] = a[:3]
-    R = np.empty(9)
-    mujoco.mju_quat2Mat(R, a[3:] / n)
-    T[:3, :3] = R.reshape(3, 3)
+    T[:3, :3] = quat_to_mat(a[3:] / n, normalise=False, backend="mujoco")
     return T
+
+
+def check_action(action, n_act: int, mode: str) -> np.ndarray:
+    """The action as a new float64 array, clipped to [-1, 1]; ``InvalidInput`` for a complex,
+    non-numeric, wrongly shaped (not ``(n_act,)``) or non-finite one."""
+    if getattr(action, "dtype", None) is not None and action.dtype.kind == "c":
+        raise InvalidInput(f"action must be real, got the complex array {action!r}")
+    try:
+        a = np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInput(f"action must be numeric, got {action!r}") from exc
+    if a.shape != (n_act,):
+        raise InvalidInput(f"action must have shape ({n_act},) for action_mode={mode!r}, got shape {a.shape}")
+    out = np.empty(n_act)  # a new array: never the caller's
+    if not kernels.clip_action(a, out):
+        bad = np.flatnonzero(~np.isfinite(a)).tolist()
+        raise InvalidInput(f"action has non-finite entries at indices {bad}: {a}")
+    return out

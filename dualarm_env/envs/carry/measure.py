@@ -4,7 +4,8 @@ reward and the end conditions read, in one pass over MuJoCo's state (:func:`obse
 Compiled with :func:`dualarm_env.control.kernels.jit`; the env's public ``grasp_wrenches``,
 ``internal_force`` and ``grasp_error`` are the numpy reference, held to these to 1e-9 by the
 tests. The observation and measurement slots are named in :mod:`dualarm_env.envs.carry.layout`.
-Quaternions are (w, x, y, z), MuJoCo's order.
+Quaternions are (w, x, y, z), MuJoCo's order (the convention of :mod:`dualarm_env.common.transforms`,
+whose :func:`~dualarm_env.common.transforms.quat_error` the compiled goal error copies).
 """
 
 from __future__ import annotations
@@ -38,12 +39,36 @@ from dualarm_env.envs.carry.layout import (
     OBS_QD,
 )
 
-__all__ = ["observe", "MEAS_SIZE"]
+__all__ = ["observe", "quat_error_into", "MEAS_SIZE"]
 
 
 @jit
 def _norm3(x, i):
     return math.sqrt(x[i] * x[i] + x[i + 1] * x[i + 1] + x[i + 2] * x[i + 2])
+
+
+@jit
+def quat_error_into(a, i, b, j, out, k):
+    """``out[k:k + 3]`` = :func:`dualarm_env.common.transforms.quat_error` of the quaternions
+    ``a[i:i + 4]`` and ``b[j:j + 4]``: the rotation vector of ``a * conj(b)``, wrapped as
+    ``mju_quat2Vel`` wraps. Its arithmetic, compiled (``tests/test_transforms.py`` holds the two together)."""
+    aw, ax, ay, az = a[i], a[i + 1], a[i + 2], a[i + 3]
+    bw, bx, by, bz = b[j], b[j + 1], b[j + 2], b[j + 3]
+    w = aw * bw + ax * bx + ay * by + az * bz
+    x = -aw * bx + ax * bw - ay * bz + az * by
+    y = -aw * by + ax * bz + ay * bw - az * bx
+    z = -aw * bz - ax * by + ay * bx + az * bw
+    s = math.sqrt(x * x + y * y + z * z)
+    if s < 1e-15:
+        out[k] = out[k + 1] = out[k + 2] = 0.0
+    else:
+        angle = 2.0 * math.atan2(s, w)
+        if angle > math.pi:
+            angle -= 2.0 * math.pi
+        c = angle / s
+        out[k] = c * x
+        out[k + 1] = c * y
+        out[k + 2] = c * z
 
 
 @jit
@@ -89,25 +114,9 @@ def observe(
     Returns ``(qpos and qvel are finite, total warning count)``.
     """
     # goal error: position, and the rotation vector of goal * conj(q_obj) (mju_quat2Vel's wrap)
-    aw, ax, ay, az = goal_quat[0], goal_quat[1], goal_quat[2], goal_quat[3]
-    bw, bx, by, bz = qpos[obj + 3], qpos[obj + 4], qpos[obj + 5], qpos[obj + 6]
     for i in range(3):
         meas[MEAS_DP + i] = goal_pos[i] - qpos[obj + i]
-    w = aw * bw + ax * bx + ay * by + az * bz
-    x = -aw * bx + ax * bw - ay * bz + az * by
-    y = -aw * by + ax * bz + ay * bw - az * bx
-    z = -aw * bz - ax * by + ay * bx + az * bw
-    s = math.sqrt(x * x + y * y + z * z)
-    if s < 1e-15:
-        meas[MEAS_DR] = meas[MEAS_DR + 1] = meas[MEAS_DR + 2] = 0.0
-    else:
-        angle = 2.0 * math.atan2(s, w)
-        if angle > math.pi:
-            angle -= 2.0 * math.pi
-        k = angle / s
-        meas[MEAS_DR] = k * x
-        meas[MEAS_DR + 1] = k * y
-        meas[MEAS_DR + 2] = k * z
+    quat_error_into(goal_quat, 0, qpos, obj + 3, meas, MEAS_DR)
     meas[MEAS_FORCE_L] = _norm3(f, 0)
     meas[MEAS_FORCE_R] = _norm3(f, 6)
     meas[MEAS_TORQUE_L] = _norm3(f, 3)

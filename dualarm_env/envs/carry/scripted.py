@@ -27,17 +27,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from dualarm_env.common.transforms import quat_conj, quat_log, quat_mul, quat_to_mat
 from dualarm_env.control import projection as P
 from dualarm_env.envs.carry.layout import OBS, OBS_ELAPSED
 from dualarm_env.exceptions import InvalidInput
-from dualarm_env.planning.trajectory import (
-    PoseInterpolator,
-    quat_conj,
-    quat_log,
-    quat_mul,
-    quat_to_mat,
-    quintic_time_scaling,
-)
+from dualarm_env.planning.trajectory import PoseInterpolator, quintic_time_scaling
 from dualarm_env.robot import kinematics as K
 from dualarm_env.robot import model as M
 
@@ -103,17 +97,7 @@ class _ScriptedPolicy:
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         """Action(s) for observation(s) ``(obs_dim,)`` or ``(n_envs, obs_dim)``; returns ``(action, state)``."""
-        obs = np.asarray(observation, dtype=np.float64)
-        single = obs.ndim == 1
-        obs = obs.reshape(1, -1) if single else obs
-        if obs.ndim != 2 or obs.shape[1] != self.observation_space.shape[0]:
-            raise InvalidInput(f"observation must have {self.observation_space.shape[0]} entries, got {obs.shape}")
-        if not np.isfinite(obs).all():
-            bad = np.argwhere(~np.isfinite(obs))[:, -1]
-            raise InvalidInput(f"observation has non-finite entries at indices {sorted(set(bad.tolist()))}")
-        starts = np.zeros(len(obs), bool) if episode_start is None else np.asarray(episode_start, bool).reshape(-1)
-        if len(starts) != len(obs):
-            raise InvalidInput(f"episode_start must have one entry per observation ({len(obs)}), got {len(starts)}")
+        obs, single, starts = batch_observations(observation, episode_start, self.observation_space.shape[0])
         if len(self._plans) != len(obs):
             self._plans = [None] * len(obs)
         actions = np.empty((len(obs),) + self.action_space.shape, dtype=np.float32)
@@ -240,6 +224,23 @@ class RandomPolicy(_ScriptedPolicy):
 
     def act(self, obs, plan, t):
         return self._rng.uniform(-1.0, 1.0, self.action_space.shape)
+
+
+def batch_observations(observation, episode_start, n_obs: int) -> tuple[np.ndarray, bool, np.ndarray]:
+    """Checked ``(obs (n, n_obs) float64, whether one observation was given, episode starts (n,) bool)``
+    of an SB3-style ``predict`` call; bad shapes and non-finite entries raise ``InvalidInput``."""
+    obs = np.asarray(observation, dtype=np.float64)
+    single = obs.ndim == 1
+    obs = obs.reshape(1, -1) if single else obs
+    if obs.ndim != 2 or obs.shape[1] != n_obs:
+        raise InvalidInput(f"observation must have {n_obs} entries, got {obs.shape}")
+    if not np.isfinite(obs).all():
+        bad = np.argwhere(~np.isfinite(obs))[:, -1]
+        raise InvalidInput(f"observation has non-finite entries at indices {sorted(set(bad.tolist()))}")
+    starts = np.zeros(len(obs), bool) if episode_start is None else np.asarray(episode_start, bool).reshape(-1)
+    if len(starts) != len(obs):
+        raise InvalidInput(f"episode_start must have one entry per observation ({len(obs)}), got {len(starts)}")
+    return obs, single, starts
 
 
 def _single_env(env):

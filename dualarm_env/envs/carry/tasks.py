@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from dualarm_env.common.transforms import mat_to_quat
 from dualarm_env.robot import kinematics as K
 from dualarm_env.robot import model as M
 
@@ -115,8 +116,6 @@ def hold(world_T_obj: np.ndarray, q_seed: np.ndarray | None = None) -> tuple[np.
 def build_pose_table(preset: str, size: int = TABLE_SIZE, seed: int = _SEED) -> dict[str, np.ndarray]:
     """Rejection-sample ``size`` holdable poses of ``preset``: dict of ``pose`` (size, 7) [m, quat
     (w, x, y, z)], ``q`` (size, 12) [rad], and ``acceptance`` (the fraction of draws kept)."""
-    from dualarm_env.planning.trajectory import mat_to_quat
-
     rng = np.random.default_rng(seed)
     poses: list[np.ndarray] = []
     qs: list[np.ndarray] = []
