@@ -103,6 +103,50 @@ def test_lerobot_export_reads_back_with_the_recorded_counts(recorded):
     assert stats["action/count"] == [sum(lengths)]
 
 
+def test_lerobot_camera_frames_are_the_images_of_the_recorded_states(tmp_path):
+    pytest.importorskip("PIL")
+    import gymnasium as gym
+
+    from dualarm_env.views.pixels import CameraRenderer
+
+    out = tmp_path / "cams"
+    result = demos.main(
+        ["--policy", "cartesian", "--episodes", "2", "--seed-base", "3", "--out", str(out), "--formats", "lerobot",
+         "--cameras", "front,overview", "--camera-size", "32", "--no-progress"]
+    )  # fmt: skip
+    data = read_lerobot(out / "lerobot")
+    lengths = [len(ep.actions) for ep in result["episodes"]]
+    feats = data["info"]["features"]
+    for cam in ("front", "overview"):
+        key = f"observation.images.{cam}"
+        assert feats[key] == {"dtype": "image", "shape": [32, 32, 3], "names": ["height", "width", "channels"]}
+        assert data["frames"][key].shape == (sum(lengths), 32, 32, 3) and data["frames"][key].dtype == np.uint8
+    # the first frame of episode 1 is what the camera sees after reset(seed=4), bitwise (PNG is lossless)
+    env = gym.make("DualArmCarry-v0")
+    env.reset(seed=4)
+    cams = CameraRenderer(env.unwrapped.model, ("front",), 32, 32)
+    expected = cams.render(env.unwrapped.data)["front"]
+    cams.close()
+    env.close()
+    np.testing.assert_array_equal(data["frames"]["observation.images.front"][lengths[0]], expected)
+    assert not np.array_equal(
+        data["frames"]["observation.images.front"][0], data["frames"]["observation.images.front"][lengths[0] - 1]
+    )
+    stats = json.loads((out / "lerobot" / "meta" / "stats.json").read_text())
+    mean = data["frames"]["observation.images.front"].reshape(-1, 3).mean(0) / 255.0
+    np.testing.assert_allclose(np.ravel(stats["observation.images.front/mean"]), mean, rtol=1e-9)
+
+
+def test_bad_cameras_are_refused_before_recording(tmp_path, capsys):
+    assert demos.cli(["--episodes", "1", "--out", str(tmp_path / "o"), "--cameras", "nose", "--no-progress"]) == 1
+    err = capsys.readouterr().err
+    assert "--cameras" in err and "expected one or more distinct names of ['front', 'overview']" in err
+    assert not (tmp_path / "o" / "lerobot").exists() and not (tmp_path / "o" / "minari").exists()
+    # images go only into the LeRobot dataset: asking for them without it is refused
+    assert demos.cli(["--out", str(tmp_path / "p"), "--formats", "minari", "--cameras", "front", "--no-progress"]) == 1
+    assert "--cameras needs the lerobot format" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize(
     "args, message",
     [

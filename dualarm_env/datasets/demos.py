@@ -9,7 +9,8 @@ the seeds ``--seed-base + i`` of a task, and writes
   and the env spec, so ``minari.load_dataset(id).recover_environment()`` makes the same env; the
   policy's name, the commit and the seeds are in the dataset's metadata. Load it with
   ``MINARI_DATASETS_PATH=<out>/minari`` set (Minari finds datasets through that variable);
-* a LeRobot dataset (format v3.0) under ``<out>/lerobot`` (:mod:`dualarm_env.datasets.lerobot`).
+* a LeRobot dataset (format v3.0) under ``<out>/lerobot`` (:mod:`dualarm_env.datasets.lerobot`),
+  state only, or with the images of ``--cameras`` (PNG frames, ``observation.images.<camera>``).
 
 The same seeds give the same data. Ctrl-C stops after the episode in progress is dropped: the
 finished episodes are written and load (the exit code is then 130). Episodes are recorded in
@@ -30,7 +31,7 @@ import os
 import re
 import shutil
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -73,6 +74,7 @@ class Episode:
     terminations: np.ndarray
     truncations: np.ndarray
     infos: dict[str, np.ndarray]
+    images: dict[str, np.ndarray] = field(default_factory=dict)  # camera -> (T+1, H, W, 3) uint8
 
     @property
     def success(self) -> bool:
@@ -85,20 +87,23 @@ def _info_row(info: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def record_episode(env, policy, seed: int, action_noise: float = 0.0) -> Episode:
+def record_episode(env, policy, seed: int, action_noise: float = 0.0, cameras=None) -> Episode:
     """Run one episode with deterministic actions (``policy`` None: the benchmark's seeded random policy).
 
     ``action_noise`` > 0: the env gets the policy's action plus Gaussian noise of that standard
     deviation (drawn from a generator seeded by ``seed``; clipped to [-1, 1]), as in DART
     (Laskey et al. 2017): the data then shows the policy correcting from off-plan states. The
     ``actions`` are what the env got; the policy's own are the info field ``expert_action``.
+    ``cameras`` (a :class:`~dualarm_env.views.pixels.CameraRenderer`): images of each observation.
     """
+    data = env.unwrapped.data
     if policy is None:
         policy = E.SCRIPTED["random"][0](env, seed=seed)
     rng = np.random.default_rng([int(seed), 11])
     obs, info = env.reset(seed=int(seed))
     zero = np.zeros(env.action_space.shape, dtype=np.float32)
     observations, infos = [obs], [_info_row(info)]
+    frames = [cameras.render(data)] if cameras is not None else []
     experts = [zero]
     actions, rewards, terms, truncs = [], [], [], []
     start = True
@@ -112,6 +117,8 @@ def record_episode(env, policy, seed: int, action_noise: float = 0.0) -> Episode
         obs, reward, terminated, truncated, info = env.step(action)
         observations.append(obs)
         infos.append(_info_row(info))
+        if cameras is not None:
+            frames.append(cameras.render(data))
         experts.append(expert)
         actions.append(action)
         rewards.append(float(reward))
@@ -127,19 +134,27 @@ def record_episode(env, policy, seed: int, action_noise: float = 0.0) -> Episode
         terminations=np.asarray(terms),
         truncations=np.asarray(truncs),
         infos={**{k: np.stack([row[k] for row in infos]) for k in INFO_FIELDS}, "expert_action": np.stack(experts)},
+        images={c: np.stack([f[c] for f in frames]) for c in (cameras.cameras if cameras is not None else ())},
     )
 
 
 def record(
-    spec: dict, seeds: list[int], progress: bool = True, action_noise: float = 0.0
+    spec: dict, seeds: list[int], progress: bool = True, action_noise: float = 0.0, camera_args=None
 ) -> tuple[list[Episode], bool]:
-    """Episodes of a benchmark policy spec on ``seeds``; (finished episodes, interrupted)."""
+    """Episodes of a benchmark policy spec on ``seeds``; (finished episodes, interrupted).
+
+    ``camera_args`` (cameras, width, height): also record those cameras' images."""
     env, policy = E.build_policy(spec)
+    cameras = None
+    if camera_args:
+        from dualarm_env.views.pixels import CameraRenderer
+
+        cameras = CameraRenderer(env.unwrapped.model, *camera_args)
     episodes: list[Episode] = []
     bar = E.progress_bar(len(seeds), f"recording {spec['name']}") if progress else None
     try:
         for seed in seeds:
-            episodes.append(record_episode(env, policy, seed, action_noise))
+            episodes.append(record_episode(env, policy, seed, action_noise, cameras))
             if bar is not None:
                 bar.update(1)
     except KeyboardInterrupt:
@@ -147,6 +162,8 @@ def record(
     finally:
         if bar is not None:
             bar.close()
+        if cameras is not None:
+            cameras.close()
         env.close()
     return episodes, False
 
@@ -247,6 +264,12 @@ def _parser() -> argparse.ArgumentParser:
         default=0.0,
         help="standard deviation of Gaussian noise added to the executed actions (DART-style data for imitation; the policy's own actions are the info field expert_action; default: 0)",
     )
+    p.add_argument(
+        "--cameras",
+        default="",
+        help="comma-separated cameras (front, overview) whose images go into the LeRobot dataset (default: none, state only)",
+    )
+    p.add_argument("--camera-size", type=int, default=84, help="image width and height [pixels] (default: 84)")
     p.add_argument("--overwrite", action="store_true", help="replace datasets of the same id already in --out")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
@@ -270,7 +293,25 @@ def _check(opts: argparse.Namespace) -> list[str]:
     bad = [f for f in formats if f not in FORMATS]
     if not formats or bad:
         raise DemoError(f"--formats {opts.formats!r}: expected a comma-separated list of {', '.join(FORMATS)}")
+    if opts.cameras.strip() and "lerobot" not in formats:
+        raise DemoError(
+            "--cameras needs the lerobot format (Minari datasets hold the state only): add lerobot to --formats"
+        )
     return formats
+
+
+def _check_cameras(spec: dict, cameras: tuple[str, ...], size: int) -> None:
+    """DemoError before any episode runs if the cameras or the size are not valid."""
+    from dualarm_env.exceptions import InvalidInput
+    from dualarm_env.views.pixels import CameraRenderer
+
+    env = E.make_env(spec["env_kwargs"], spec["time_limit"])
+    try:
+        CameraRenderer(env.unwrapped.model, cameras, size, size).close()  # type: ignore[attr-defined]
+    except InvalidInput as exc:
+        raise DemoError(f"--cameras/--camera-size: {exc}") from exc
+    finally:
+        env.close()
 
 
 def _default_id(task: str, policy: str) -> str:
@@ -304,7 +345,13 @@ def main(argv: list[str] | None = None) -> dict:
             f"{', '.join(existing)} already exist(s): pass --overwrite to replace, or another --out / --dataset-id"
         )
     seeds = [opts.seed_base + i for i in range(opts.episodes)]
-    episodes, interrupted = record(spec, seeds, progress=not opts.no_progress, action_noise=opts.action_noise)
+    cams = tuple(c.strip() for c in opts.cameras.split(",") if c.strip())
+    if cams:
+        _check_cameras(spec, cams, opts.camera_size)
+    camera_args = (cams, opts.camera_size, opts.camera_size) if cams else None
+    episodes, interrupted = record(
+        spec, seeds, progress=not opts.no_progress, action_noise=opts.action_noise, camera_args=camera_args
+    )
     if not episodes:
         print("interrupted before the first episode finished: nothing written", file=sys.stderr)
         raise SystemExit(130)

@@ -13,8 +13,11 @@ the files are written here with pyarrow, following LeRobot's own layout
 
 A frame is the state the policy saw and the action it took: ``observation.state`` (the env's
 observation), ``action``, ``next.reward``, ``next.done``, ``next.success``, ``timestamp`` [s],
-``frame_index``, ``episode_index``, ``index``, ``task_index``. State only (no camera frames).
-The folder is written under a temporary name and renamed into place.
+``frame_index``, ``episode_index``, ``index``, ``task_index``; with cameras (``dualarm-demos
+--cameras``), ``observation.images.<camera>``: an ``image`` feature (height, width, 3), stored as
+LeRobot stores images without video, a ``{bytes: PNG, path}`` struct per frame, with per-channel
+statistics of the pixel values scaled to [0, 1], shape (3, 1, 1). The folder is written under a
+temporary name and renamed into place.
 """
 
 from __future__ import annotations
@@ -46,6 +49,26 @@ def _stats(x: np.ndarray) -> dict[str, Any]:
     }
     out.update({k: np.quantile(x, q, axis=0).tolist() for k, q in QUANTILES.items()})
     return out
+
+
+IMAGE_KEY = "observation.images.{}"
+
+
+def _png(image: np.ndarray) -> bytes:
+    import io
+
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(image).save(buf, format="PNG")
+    return buf.getvalue()
+
+
+def _image_stats(images: list[np.ndarray]) -> dict[str, Any]:
+    """Per-channel statistics of pixel values / 255, shaped (3, 1, 1) like LeRobot's."""
+    x = np.concatenate([im.reshape(-1, 3) for im in images]).astype(np.float64) / 255.0
+    s = _stats(x)
+    return {k: [[[v]] for v in vals] if k != "count" else vals for k, vals in s.items()}
 
 
 def _frames(episodes, fps: int) -> dict[str, np.ndarray]:
@@ -89,7 +112,14 @@ def _features(frames: dict[str, np.ndarray]) -> dict[str, dict]:
     return feats
 
 
-def _table(frames: dict[str, np.ndarray]):
+def _cameras(episodes) -> list[str]:
+    names = list(episodes[0].images) if episodes else []
+    if any(list(ep.images) != names for ep in episodes):
+        raise ValueError("every episode must have images of the same cameras")
+    return names
+
+
+def _table(frames: dict[str, np.ndarray], episodes=(), cameras=()):
     import pyarrow as pa
 
     arrays = {}
@@ -99,6 +129,10 @@ def _table(frames: dict[str, np.ndarray]):
             arrays[k] = pa.FixedSizeListArray.from_arrays(pa.array(v.reshape(-1)), v.shape[1])
         else:
             arrays[k] = pa.array(v)
+    image_type = pa.struct([("bytes", pa.binary()), ("path", pa.string())])
+    for cam in cameras:  # the image each observation.state row was taken with
+        rows = [{"bytes": _png(im), "path": None} for ep in episodes for im in ep.images[cam][: len(ep.actions)]]
+        arrays[IMAGE_KEY.format(cam)] = pa.array(rows, type=image_type)
     return pa.table(arrays)
 
 
@@ -131,14 +165,22 @@ def write_lerobot(episodes, root: Path, fps: int, meta: dict, task: str | None =
     root = Path(root)
     task = task or f"carry the bar to the goal pose ({meta.get('task', 'default')} task)"
     frames = _frames(episodes, fps)
+    cameras = _cameras(episodes)
     staging = root.with_name(f".{root.name}.staging")
     shutil.rmtree(staging, ignore_errors=True)
     for sub in ("data/chunk-000", "meta/episodes/chunk-000"):
         (staging / sub).mkdir(parents=True)
-    pq.write_table(_table(frames), staging / DATA_FILE)
+    pq.write_table(_table(frames, episodes, cameras), staging / DATA_FILE)
     pq.write_table(_episodes_table(episodes, frames, task), staging / EPISODES_FILE)
     pd.DataFrame({"task_index": [0]}, index=pd.Index([task], name="task")).to_parquet(staging / "meta/tasks.parquet")
     features = _features(frames)
+    for cam in cameras:
+        h, w, c = episodes[0].images[cam].shape[1:]
+        features[IMAGE_KEY.format(cam)] = {
+            "dtype": "image",
+            "shape": [h, w, c],
+            "names": ["height", "width", "channels"],
+        }
     info = {
         "codebase_version": CODEBASE_VERSION,
         "robot_type": "dualarm_zhuang",
@@ -157,6 +199,8 @@ def write_lerobot(episodes, root: Path, fps: int, meta: dict, task: str | None =
     }
     (staging / "meta/info.json").write_text(json.dumps(info, indent=2))
     stats = {k: _stats(frames[k]) for k in ("observation.state", "action", "next.reward")}
+    for cam in cameras:
+        stats[IMAGE_KEY.format(cam)] = _image_stats([ep.images[cam][: len(ep.actions)] for ep in episodes])
     flat = {f"{k}/{s}": v for k, d in stats.items() for s, v in d.items()}
     (staging / "meta/stats.json").write_text(json.dumps(flat, indent=2))
     shutil.rmtree(root, ignore_errors=True)
@@ -166,15 +210,26 @@ def write_lerobot(episodes, root: Path, fps: int, meta: dict, task: str | None =
 
 def read_lerobot(root: Path) -> dict[str, Any]:
     """Read a dataset written by :func:`write_lerobot` (or any single-file v3.0 one) back:
-    ``info``, ``episodes`` and ``frames`` (column -> numpy array); checks the totals agree."""
+    ``info``, ``episodes`` and ``frames`` (column -> numpy array; ``image`` features decoded to
+    (frames, height, width, 3) uint8); checks the totals agree."""
+    import io
+
     import pyarrow.parquet as pq
+    from PIL import Image
 
     root = Path(root)
     info = json.loads((root / "meta/info.json").read_text())
     if info.get("codebase_version") != CODEBASE_VERSION:
         raise ValueError(f"{root}: codebase_version {info.get('codebase_version')!r}, expected {CODEBASE_VERSION!r}")
     data = pq.read_table(root / DATA_FILE)
-    frames = {name: np.asarray(data.column(name).to_pylist()) for name in data.column_names}
+    images = {k for k, f in info["features"].items() if f["dtype"] == "image"}
+    frames = {}
+    for name in data.column_names:
+        if name in images:
+            rows = data.column(name).to_pylist()
+            frames[name] = np.stack([np.asarray(Image.open(io.BytesIO(r["bytes"])).convert("RGB")) for r in rows])
+        else:
+            frames[name] = np.asarray(data.column(name).to_pylist())
     episodes = pq.read_table(root / EPISODES_FILE).to_pydict()
     if len(frames["index"]) != info["total_frames"] or len(episodes["episode_index"]) != info["total_episodes"]:
         raise ValueError(f"{root}: info.json's totals disagree with the parquet files")

@@ -14,6 +14,7 @@ Measured, all in one run on one machine:
   motion) and the ratio; the projection's cost per step; reset time;
 * Gymnasium's ``Pusher-v5`` steps per second, for reference;
 * ``render()`` frames per second (rgb_array, 480 x 480) from both cameras, next to Pusher-v5's;
+* env steps per second with 84 x 84 camera images in the observation (one camera, both);
 * ``gymnasium.make_vec`` sync/async throughput for 1, 2 and 4 envs (total steps per second);
 * resident memory growth over 200k env steps (``--quick``: 20k).
 """
@@ -193,6 +194,36 @@ def render_rows(n_frames: int, size: int = 480) -> list[tuple[str, float]]:
     return list(best.items())
 
 
+def pixel_rows(n_steps: int, size: int = 84) -> list[tuple[str, float]]:
+    """Env steps per second with camera images in the observation (:class:`CameraObservation`,
+    ``size`` x ``size``): one camera and both, random actions, best of three runs each."""
+    from dualarm_env.views.pixels import CameraObservation
+
+    def sps(env) -> float:
+        env.reset(seed=0)
+        rng = np.random.default_rng(0)
+        t = time.perf_counter()
+        for _ in range(n_steps):
+            _, _, term, trunc, _ = env.step(rng.uniform(-1, 1, 6))
+            if term or trunc:
+                env.reset()
+        return n_steps / (time.perf_counter() - t)
+
+    envs = {
+        f"DualArmCarry-v0 steps/s with {what} in the observation (CameraObservation, {size}x{size})": CameraObservation(
+            gym.make("DualArmCarry-v0"), cameras=cams, width=size, height=size
+        )
+        for what, cams in (("camera 'front'", ("front",)), ("cameras 'front' + 'overview'", ("front", "overview")))
+    }
+    best = dict.fromkeys(envs, 0.0)
+    for _ in range(3):
+        for name, env in envs.items():
+            best[name] = max(best[name], sps(env))
+    for env in envs.values():
+        env.close()
+    return list(best.items())
+
+
 def vector_rows(n_steps: int) -> list[tuple[str, float]]:
     rows = []
     for mode in ("sync", "async"):
@@ -242,6 +273,7 @@ def main(argv=None) -> str:
     rows += env_rows(int(5000 * scale))
     rows.append(pusher_row(int(5000 * scale)))
     rows += render_rows(int(60 * scale) or 5)
+    rows += pixel_rows(int(300 * scale) or 20)
     rows += vector_rows(int(4000 * scale))
     rows.append(memory_row(int(200_000 * scale)))
     lines = [
