@@ -25,6 +25,7 @@ import numpy as np
 from dualarm_env.common.config import load_env_config
 from dualarm_env.envs.carry.layout import OBS
 from dualarm_env.envs.carry.params import PARAM_NAMES, EnvParams
+from dualarm_env.envs.carry.ruckig_carry import RuckigCarryPolicy
 from dualarm_env.envs.carry.scripted import QuinticCartesianPolicy, QuinticJointPolicy, RandomPolicy
 from dualarm_env.evaluation.metrics import (
     first_step_acceleration,
@@ -61,6 +62,8 @@ SCRIPTED: dict[str, tuple[Any, str]] = {
     "joint": (QuinticJointPolicy, "master"),
     "cartesian": (QuinticCartesianPolicy, "object"),
     "random": (RandomPolicy, "master"),
+    # Ruckig's jerk-limited online trajectory of the bar's pose (needs the planners extra; not in the default run)
+    "ruckig": (RuckigCarryPolicy, "object"),
 }
 
 
@@ -472,9 +475,10 @@ def _learned_spec(name: str, path: Path, opts: argparse.Namespace, base_kwargs: 
 
 
 #: A scripted planner with a fixed plan duration [s], ``cartesian@1.5s``, ``joint@0.8s``, or its
-#: default duration scaled, ``cartesian@x0.8`` (the base of the residual policies).
+#: default duration scaled, ``cartesian@x0.8`` (the base of the residual policies); ``ruckig@x0.8`` time-scales
+#: Ruckig's limits, ``ruckig@1.5s`` sets its minimum duration.
 _NUMBER = r"(\d+(?:\.\d*)?|\.\d+)"
-_TIMED = re.compile(rf"(joint|cartesian)@(?:{_NUMBER}s|x{_NUMBER})")
+_TIMED = re.compile(rf"(joint|cartesian|ruckig)@(?:{_NUMBER}s|x{_NUMBER})")
 
 
 def _scripted_spec(
@@ -540,8 +544,8 @@ def resolve_policies(names: list[str], opts: argparse.Namespace, base_kwargs: di
             valid = list(SCRIPTED) + list(shipped)
             raise BenchmarkError(
                 f"unknown policy {name!r}: valid names are {', '.join(valid)}, "
-                "a planner with a fixed duration (joint@<T>s, cartesian@<T>s, e.g. cartesian@1.5s) or "
-                "a scaled one (joint@x<k>, cartesian@x<k>, e.g. cartesian@x0.8), "
+                "a planner with a fixed duration (joint@<T>s, cartesian@<T>s, ruckig@<T>s, e.g. cartesian@1.5s) or "
+                "a scaled one (joint@x<k>, cartesian@x<k>, ruckig@x<k>, e.g. cartesian@x0.8), "
                 "or a path to an SB3 model .zip / run folder (dualarm-train or rl-baselines3-zoo)"
             )
         if spec["name"] in seen:
