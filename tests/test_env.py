@@ -124,6 +124,7 @@ def test_reward_terms_sum_to_reward_and_info_has_required_keys(mode):
             "reward_internal_force",
             "reward_drop",
             "reward_collision",
+            "reward_command_jerk",
         }
         assert r == pytest.approx(sum(terms.values()), abs=1e-12)
         for key in (

@@ -44,7 +44,7 @@ The reward is the env's, unchanged: ``sum of info["reward_<term>"]`` (see
   needs ``rest_dwell`` of at most one control step: :func:`make_goal_env` sets ``rest_dwell=0``
   (in tolerance and at rest on the step), and wrapping an env with a longer dwell is refused.
 * :data:`TRANSITION_TERMS` ``action_rate``, ``joint_jerk``, ``internal_force``, ``drop``,
-  ``collision``: they depend on the actions, the joints and the contacts, not on the goal, and
+  ``collision``, ``command_jerk``: they depend on the actions, the joints and the contacts, not on the goal, and
   are taken from the stored ``info["reward_<term>"]`` as they were.
 
 HER's assumption holds: the goal is a collision-free ghost (a mocap body), so the dynamics do
@@ -102,7 +102,7 @@ OBSERVATION_FIELDS = tuple(f.name for f in OBS_FIELDS if f.name not in GOAL_FIEL
 #: reward terms recomputed from (achieved_goal, desired_goal) and the grasp state
 GOAL_TERMS = ("pos", "rot", "success")
 #: reward terms taken from the stored transition's info
-TRANSITION_TERMS = ("action_rate", "joint_jerk", "internal_force", "drop", "collision")
+TRANSITION_TERMS = ("action_rate", "joint_jerk", "internal_force", "drop", "collision", "command_jerk")
 
 _INFO_KEYS = tuple(f"reward_{t}" for t in TRANSITION_TERMS) + ("grasp_broken", "object_speed", "object_angular_speed")
 _GOAL_SIZE = 7  # position (3) [m] + quaternion (4) (w, x, y, z)

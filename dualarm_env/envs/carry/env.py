@@ -22,8 +22,17 @@ from gymnasium.wrappers import TimeLimit
 
 from dualarm_env.control import kernels as kernels
 from dualarm_env.control import projection as P
+from dualarm_env.control.integrator import JerkIntegrator
 from dualarm_env.envs.carry import measure
-from dualarm_env.envs.carry.checks import com_offset, mat2quat, payload_mass, pose_from_7, validate_render, vector
+from dualarm_env.envs.carry.checks import (
+    check_action,
+    com_offset,
+    mat2quat,
+    payload_mass,
+    pose_from_7,
+    validate_render,
+    vector,
+)
 from dualarm_env.envs.carry.layout import (
     MEAS_ACTION_RATE,
     MEAS_F_INT,
@@ -40,7 +49,7 @@ from dualarm_env.envs.carry.layout import (
     filter_slice,
     obs_bounds,
 )
-from dualarm_env.envs.carry.params import ACTION_MODES, PARAM_NAMES, EnvParams
+from dualarm_env.envs.carry.params import ACTION_MODES, PARAM_NAMES, EnvParams, ReadOnlyParam
 from dualarm_env.envs.carry.residual import ResidualBase
 from dualarm_env.envs.carry.tasks import TASK_PRESETS, hold, pose_table
 from dualarm_env.exceptions import InvalidInput, ResetNeeded
@@ -80,7 +89,10 @@ class DualArmCarryEnv(MujocoEnv):
     default) gives ``c_t = a_t``. ``action_filter_order=2`` cascades two such stages,
     ``d_t = b d_{t-1} + (1 - b) a_t`` and ``c_t = b c_{t-1} + (1 - b) d_t`` (a second-order,
     critically damped filter: the command's rate, not only its value, changes gradually), and
-    appends ``d_t`` to the observation. With ``v = max_joint_speed`` [rad/s]:
+    appends ``d_t`` to the observation. With ``action_integrator="jerk"`` the action is instead the
+    command's jerk, ``c`` integrated twice within rate and jerk limits (``command_max_acceleration``
+    [1/s], ``command_max_jerk`` [1/s^2], :mod:`dualarm_env.control.integrator`), its rate observed.
+    With ``v = max_joint_speed`` [rad/s]:
 
     | action_mode | dim | meaning of the action |
     |---|---|---|
@@ -135,6 +147,7 @@ class DualArmCarryEnv(MujocoEnv):
     | next (residual only) | the scripted carry's action ``b_t`` for the next step (6 or 12) | - | +-1 |
     | last (residual only) | plan phase, time since reset / the base plan's duration, clipped | - | 0 to 1 |
     | last (``action_filter_order=2``) | the low-pass's first stage ``d_t`` (6 or 12) | - | +-1 |
+    | last (``action_integrator="jerk"``) | the command's rate over ``command_max_acceleration`` (6 or 12) | - | +-1 |
 
     ## Rewards
     ``reward = sum of info["reward_<term>"]``:
@@ -149,6 +162,7 @@ class DualArmCarryEnv(MujocoEnv):
     | ``internal_force`` | ``-internal_force_weight * |f_int|`` [per N] |
     | ``drop`` | ``-drop_weight`` on the step a grasp breaks |
     | ``collision`` | ``-collision_weight`` on a step that ends with a self-collision |
+    | ``command_jerk`` | ``-command_jerk_weight * mean((j / command_max_jerk)^2)``, ``j`` the jerk the integrator applied (0 without it) |
 
     ## Starting State
     The bar's start and goal poses are drawn uniformly from the task preset's table of 2048
@@ -227,11 +241,15 @@ class DualArmCarryEnv(MujocoEnv):
     | closure_gain | 10.0 | grasp-error feedback gain k [1/s], at most 1 / dt |
     | action_smoothing | 0.0 | low-pass coefficient b of the action, in [0, 1); 0 = off |
     | action_filter_order | 1 | stages of the low-pass, 1 or 2 (with b > 0: 2 observes the first stage ``d_t``) |
+    | action_integrator | None | None, or "jerk": the action is the command's jerk (not with action_smoothing or residual_base) |
+    | command_max_acceleration | 3.0 | with the integrator: the command's rate limit [1/s] (action units per second) |
+    | command_max_jerk | 20.0 | with the integrator: the command's jerk at action 1 [1/s^2] |
     | pos_weight | 5.0 | weight of the position error term [per m] |
     | rot_weight | 1.0 | weight of the orientation error term [per rad] |
     | success_weight | 10.0 | success bonus |
     | action_rate_weight | 0.05 | weight of the action-rate term |
     | joint_jerk_weight | 2e-08 | weight of the joint-jerk term [per (rad/s^3)^2] |
+    | command_jerk_weight | 0.0 | weight of the command-jerk term (with the integrator) |
     | internal_force_weight | 0.01 | weight of the internal-force term [per N] |
     | drop_weight | 50.0 | penalty when a grasp breaks |
     | collision_weight | 50.0 | penalty on a step with a self-collision |
@@ -294,8 +312,10 @@ class DualArmCarryEnv(MujocoEnv):
         self._table = pose_table(self.params.task)
         self._n_act = 6 if self.params.action_mode in ("master", "object") else 12
         residual, second = self.params.residual_base is not None, self._second_order(self.params)
-        self._obs_low, self._obs_high = obs_bounds(self._n_act, residual=residual, second_order=second)
+        integ = self.params.action_integrator is not None
+        self._obs_low, self._obs_high = obs_bounds(self._n_act, residual=residual, second_order=second or integ)
         self._filter_sl = filter_slice(self._n_act, residual) if second else None
+        self._rate_sl = filter_slice(self._n_act, residual) if integ else None
         observation_space = spaces.Box(self._obs_low, self._obs_high, dtype=np.float32)
         MujocoEnv.__init__(
             self,
@@ -317,6 +337,9 @@ class DualArmCarryEnv(MujocoEnv):
         self._horizon = default_horizon
         self._setup_indices()
         p = self.params
+        self._integrator: JerkIntegrator | None = None  # the action is the command's jerk
+        if p.action_integrator is not None:
+            self._integrator = JerkIntegrator(self._n_act, self.dt, p.command_max_acceleration, p.command_max_jerk)
         self._residual: ResidualBase | None = None  # the scripted carry a residual action corrects
         if p.residual_base is not None:
             self._residual = ResidualBase(
@@ -657,28 +680,16 @@ class DualArmCarryEnv(MujocoEnv):
 
     # ------------------------------------------------------------------ the step pipeline
     def _check_action(self, action) -> np.ndarray:
-        if getattr(action, "dtype", None) is not None and action.dtype.kind == "c":
-            raise InvalidInput(f"action must be real, got the complex array {action!r}")
-        try:
-            a = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise InvalidInput(f"action must be numeric, got {action!r}") from exc
-        if a.shape != (self._n_act,):
-            raise InvalidInput(
-                f"action must have shape ({self._n_act},) for action_mode={self._p.action_mode!r}, got shape {a.shape}"
-            )
-        out = np.empty(self._n_act)  # a new array: never the caller's
-        if not kernels.clip_action(a, out):
-            bad = np.flatnonzero(~np.isfinite(a)).tolist()
-            raise InvalidInput(f"action has non-finite entries at indices {bad}: {a}")
-        return out
+        return check_action(action, self._n_act, self._p.action_mode)
 
     def step(self, action):
         if self._needs_reset:
             raise ResetNeeded(self._needs_reset)
         a = self._check_action(action)
         b = self._p.action_smoothing
-        if self._filter_sl is not None:  # two stages: d_t = b d_t-1 + (1 - b) a_t, c_t = b c_t-1 + (1 - b) d_t
+        if self._integrator is not None:  # the action is the command's jerk
+            c = self._integrator.step(a)
+        elif self._filter_sl is not None:  # two stages: d_t = b d_t-1 + (1 - b) a_t, c_t = b c_t-1 + (1 - b) d_t
             self._stage = b * self._stage + (1.0 - b) * a
             c = b * self._command + (1.0 - b) * self._stage
         else:
@@ -712,6 +723,8 @@ class DualArmCarryEnv(MujocoEnv):
             self._residual.observe(obs, self._elapsed * self._dt_ctrl)
         if self._filter_sl is not None:
             obs[self._filter_sl] = self._stage
+        elif self._rate_sl is not None:
+            obs[self._rate_sl] = self._integrator.observed_rate()  # type: ignore[union-attr]
         self._prev_action = a
         self._command = c
         if self.render_mode == "human":
@@ -832,7 +845,8 @@ class DualArmCarryEnv(MujocoEnv):
         r_force = -p.internal_force_weight * abs(f_int)
         r_drop = -p.drop_weight if broke else 0.0
         r_collision = -p.collision_weight if n_collisions else 0.0
-        reward = r_pos + r_rot + r_success + r_rate + jerk_term + r_force + r_drop + r_collision
+        r_cmd_jerk = -p.command_jerk_weight * self._integrator.jerk_cost() if self._integrator is not None else 0.0
+        reward = r_pos + r_rot + r_success + r_rate + jerk_term + r_force + r_drop + r_collision + r_cmd_jerk
         info = {
             "reward_pos": r_pos,
             "reward_rot": r_rot,
@@ -842,6 +856,7 @@ class DualArmCarryEnv(MujocoEnv):
             "reward_internal_force": r_force,
             "reward_drop": r_drop,
             "reward_collision": r_collision,
+            "reward_command_jerk": r_cmd_jerk,
             "is_success": success,
             "in_tolerance": in_tol,
             "object_speed": v_lin,
@@ -940,6 +955,9 @@ class DualArmCarryEnv(MujocoEnv):
         self._stage = np.zeros(self._n_act)
         if self._filter_sl is not None:
             obs[self._filter_sl] = 0.0
+        if self._integrator is not None:
+            self._integrator.reset()
+            obs[self._rate_sl] = 0.0
         return obs
 
     # ------------------------------------------------------------------ the imperfect robot
@@ -1021,30 +1039,9 @@ class DualArmCarryEnv(MujocoEnv):
         return T_start, q_start, pose_from_7("goal", poses[j])
 
 
-class _ReadOnlyParam:
-    """``env.<name>`` reads ``env.params.<name>``; assigning raises: parameters are fixed at
-    construction, so no attribute can change without taking effect."""
-
-    def __init__(self, name: str):
-        self.name = name
-
-    def __get__(self, obj, objtype=None):
-        if obj is None:
-            return self
-        return getattr(obj.params, self.name)
-
-    def __set__(self, obj, value) -> None:
-        if self.name == "frame_skip" and value == obj.params.frame_skip:
-            return  # MujocoEnv.__init__ stores the value it was given
-        raise AttributeError(
-            f"{type(obj).__name__}.{self.name} is fixed at construction (env.params is a frozen EnvParams); "
-            f"make a new env with {self.name}={value!r}"
-        )
-
-
 for _name in PARAM_NAMES:
     if _name != "max_episode_steps":  # a property: the horizon in force
-        setattr(DualArmCarryEnv, _name, _ReadOnlyParam(_name))
+        setattr(DualArmCarryEnv, _name, ReadOnlyParam(_name))
 
 
 def sync_horizon(env: gym.Env) -> gym.Env:

@@ -27,6 +27,7 @@ __all__ = [
     "obs_bounds",
     "residual_slices",
     "FILTER_FIELD",
+    "INTEGRATOR_FIELD",
     "filter_slice",
     "MEAS_SIZE",
 ]
@@ -89,6 +90,12 @@ RESIDUAL_FIELDS: tuple[ObsField, ...] = (
 FILTER_FIELD = ObsField("filter_state", -1, "-", -1.0, 1.0, "the action low-pass's first stage d_t")
 
 
+#: Appended last with the jerk integrator (``action_integrator="jerk"``), in the same place.
+INTEGRATOR_FIELD = ObsField(
+    "command_rate", -1, "-", -1.0, 1.0, "the integrator's command rate dc/dt over command_max_acceleration"
+)
+
+
 def obs_size(n_act: int, residual: bool = False, second_order: bool = False) -> int:
     return OBS_FIXED_SIZE + n_act + (n_act + 1 if residual else 0) + (n_act if second_order else 0)
 
@@ -106,7 +113,8 @@ def residual_slices(n_act: int) -> dict[str, slice]:
 
 
 def obs_bounds(n_act: int, residual: bool = False, second_order: bool = False) -> tuple[np.ndarray, np.ndarray]:
-    """float32 (low, high) of the observation for an action of ``n_act`` entries."""
+    """float32 (low, high) of the observation for an action of ``n_act`` entries (``second_order``:
+    with the trailing ``filter_state`` or ``command_rate`` field, which have the same bounds)."""
     fields = OBS_FIELDS + (RESIDUAL_FIELDS if residual else ()) + ((FILTER_FIELD,) if second_order else ())
     sizes = [n_act if f.size < 0 else f.size for f in fields]
     low = np.concatenate([np.full(n, f.low) for n, f in zip(sizes, fields)]).astype(np.float32)

@@ -22,15 +22,18 @@ from dualarm_env.exceptions import InvalidInput
 __all__ = [
     "EnvParams",
     "ACTION_MODES",
+    "ACTION_INTEGRATORS",
     "RESIDUAL_BASES",
     "SUCCESS_CRITERIA",
     "PARAM_NAMES",
     "PAYLOAD_MASS_LIMITS",
     "COM_OFFSET_LIMIT",
     "PHYSICS_TIMESTEP",
+    "ReadOnlyParam",
 ]
 
 ACTION_MODES = ("master", "object", "projected", "free")
+ACTION_INTEGRATORS = (None, "jerk")
 # residual bases and the action modes each supports (the scripted planners' modes)
 RESIDUAL_BASES = {"cartesian": ("object", "master"), "joint": ("master", "projected")}
 SUCCESS_CRITERIA = ("rest", "pass_through")
@@ -62,11 +65,17 @@ class EnvParams:
     action_filter_order: int = _p(
         1, "stages of the action low-pass (1 or 2, each with coefficient b); 2 observes the first"
     )
+    action_integrator: str | None = _p(
+        None, 'None, or "jerk": the action is the command\'s jerk, integrated (dualarm_env.control.integrator)'
+    )
+    command_max_acceleration: float = _p(3.0, 'with action_integrator="jerk": the command rate limit A [1/s]')
+    command_max_jerk: float = _p(20.0, 'with action_integrator="jerk": the jerk at action 1, J [1/s^2]')
     pos_weight: float = _p(5.0, "weight of the position error term [per m]")
     rot_weight: float = _p(1.0, "weight of the orientation error term [per rad]")
     success_weight: float = _p(10.0, "success bonus")
     action_rate_weight: float = _p(0.05, "weight of the action-rate term")
     joint_jerk_weight: float = _p(2e-8, "weight of the joint-jerk term [per (rad/s^3)^2]")
+    command_jerk_weight: float = _p(0.0, 'weight of the command-jerk term (action_integrator="jerk")')
     internal_force_weight: float = _p(0.01, "weight of the internal-force term [per N]")
     drop_weight: float = _p(50.0, "penalty when a grasp breaks")
     collision_weight: float = _p(50.0, "penalty on a step with a self-collision (robot-robot or robot-bar contact)")
@@ -183,6 +192,7 @@ def _validate(p: EnvParams) -> None:
         "success_weight",
         "action_rate_weight",
         "joint_jerk_weight",
+        "command_jerk_weight",
         "internal_force_weight",
         "drop_weight",
         "com_offset_range",
@@ -193,6 +203,12 @@ def _validate(p: EnvParams) -> None:
         need(_finite_number(getattr(p, key)) and getattr(p, key) >= 0, key, "a finite number >= 0")
     need(_finite_number(p.action_smoothing) and 0 <= p.action_smoothing < 1, "action_smoothing", "a number in [0, 1)")
     need(_is_int(p.action_filter_order) and p.action_filter_order in (1, 2), "action_filter_order", "1 or 2 (an int)")
+    need(p.action_integrator in ACTION_INTEGRATORS, "action_integrator", 'None or "jerk"')
+    for key in ("command_max_acceleration", "command_max_jerk"):
+        need(_finite_number(getattr(p, key)) and getattr(p, key) > 0, key, "a finite number > 0")
+    if p.action_integrator is not None:
+        need(p.action_smoothing == 0, "action_smoothing", f"0 with action_integrator={p.action_integrator!r}")
+        need(p.residual_base is None, "residual_base", f"None with action_integrator={p.action_integrator!r}")
     mr = p.object_mass_range
     need(
         isinstance(mr, tuple) and len(mr) == 2 and all(_finite_number(v) for v in mr) and 0 < mr[0] <= mr[1],
@@ -253,3 +269,24 @@ def _validate(p: EnvParams) -> None:
 
 def _is_int(x: Any) -> bool:
     return isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_))
+
+
+class ReadOnlyParam:
+    """``env.<name>`` reads ``env.params.<name>``; assigning raises: parameters are fixed at
+    construction, so no attribute can change without taking effect."""
+
+    def __init__(self, name: str):
+        self.name = name
+
+    def __get__(self, obj, objtype=None):
+        if obj is None:
+            return self
+        return getattr(obj.params, self.name)
+
+    def __set__(self, obj, value) -> None:
+        if self.name == "frame_skip" and value == obj.params.frame_skip:
+            return  # MujocoEnv.__init__ stores the value it was given
+        raise AttributeError(
+            f"{type(obj).__name__}.{self.name} is fixed at construction (env.params is a frozen EnvParams); "
+            f"make a new env with {self.name}={value!r}"
+        )
