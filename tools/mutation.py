@@ -90,12 +90,12 @@ _ENV_FUNCTIONS = tuple(
         "_bar_speeds",
         "_noisy_copy",
         "_sensor_view",
+        "_step_state",
         "_get_rew",
         # reset
         "reset",
         "reset_model",
         "_set_payload",
-        "_sample_task",
         "_draw_imperfections",
         # the measurements the reward and termination read
         "grasp_wrenches",
@@ -121,6 +121,11 @@ _BENCHMARK_FILES = (  # not committed yet: the working tree's
 
 MODULES: dict[str, Module] = {
     "env": Module("dualarm_env/envs/carry/env.py", (*_ENV_TESTS, "tests/test_mutation_env.py"), _ENV_FUNCTIONS),
+    "carry_task": Module(  # the carry task's rules on the task seam (reward, success, start and goal)
+        "dualarm_env/envs/carry/task.py",
+        (*_ENV_TESTS, "tests/test_mutation_env.py", "tests/test_mutation_success.py"),
+        ("CarryTask.sample_poses", "CarryTask.reward", "CarryTask.reset"),
+    ),
     "projection": Module(
         "dualarm_env/control/projection.py",
         ("tests/test_projection.py", "tests/test_kernels.py", "tests/test_mutation_projection.py"),

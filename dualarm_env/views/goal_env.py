@@ -83,6 +83,7 @@ from gymnasium import spaces
 
 from dualarm_env.envs.carry.env import DualArmCarryEnv
 from dualarm_env.envs.carry.layout import OBS, OBS_FIELDS
+from dualarm_env.envs.carry.reward import at_rest, goal_terms, in_tolerance
 from dualarm_env.exceptions import InvalidInput
 
 __all__ = [
@@ -168,7 +169,7 @@ class GoalConditionedCarry(gym.ObservationWrapper, gym.utils.RecordConstructorAr
             )
         self._rest = p.success_criterion == "rest"
         self._rest_speeds = (p.rest_linear_speed, p.rest_angular_speed)
-        self._pos_weight, self._rot_weight, self._success_weight = p.pos_weight, p.rot_weight, p.success_weight
+        self._params = p
         self._pos_tol, self._rot_tol = p.success_pos_tol, math.radians(p.success_rot_tol_deg)
         low, high = flat.low, flat.high
         pose = np.concatenate([index[OBS["object_pos"]], index[OBS["object_quat"]]])
@@ -198,14 +199,11 @@ class GoalConditionedCarry(gym.ObservationWrapper, gym.utils.RecordConstructorAr
         (broadcastable) booleans ``grasp_intact`` (both grasps held after the step) and
         ``at_rest`` (the bar below the rest speeds on the step; ignored for "pass_through")."""
         pos_err, rot_err = pose_errors(achieved_goal, desired_goal)
-        success = (pos_err < self._pos_tol) & (rot_err < self._rot_tol) & np.asarray(grasp_intact, dtype=bool)
+        success = in_tolerance(pos_err, rot_err, np.asarray(grasp_intact, dtype=bool), self._pos_tol, self._rot_tol)
         if self._rest:
             success = success & np.asarray(at_rest, dtype=bool)
-        return {
-            "reward_pos": -self._pos_weight * pos_err,
-            "reward_rot": -self._rot_weight * rot_err,
-            "reward_success": np.where(success, self._success_weight, 0.0),
-        }
+        r_pos, r_rot, r_success = goal_terms(pos_err, rot_err, np.asarray(success), self._params)
+        return {"reward_pos": r_pos, "reward_rot": r_rot, "reward_success": r_success}
 
     def compute_reward(self, achieved_goal, desired_goal, info) -> float | np.ndarray:
         """The env's reward for goals (7,) or (..., 7) and the step's info (a dict, or dicts of
@@ -216,7 +214,7 @@ class GoalConditionedCarry(gym.ObservationWrapper, gym.utils.RecordConstructorAr
         a = _goals("achieved_goal", achieved_goal)
         d = _goals("desired_goal", desired_goal)
         kept, intact, speeds = _transition_part(info)
-        at_rest = (speeds[..., 0] < self._rest_speeds[0]) & (speeds[..., 1] < self._rest_speeds[1])
+        rest = at_rest(speeds[..., 0], speeds[..., 1], *self._rest_speeds)
         try:
             shape = np.broadcast_shapes(a.shape[:-1], d.shape[:-1], kept.shape)
         except ValueError as exc:
@@ -224,7 +222,7 @@ class GoalConditionedCarry(gym.ObservationWrapper, gym.utils.RecordConstructorAr
                 f"compute_reward: achieved_goal {a.shape}, desired_goal {d.shape} and info {kept.shape} "
                 "do not broadcast to one batch"
             ) from exc
-        terms = self.goal_terms(a, d, intact, at_rest)
+        terms = self.goal_terms(a, d, intact, rest)
         reward = terms["reward_pos"] + terms["reward_rot"] + terms["reward_success"] + kept
         return float(reward) if shape == () else np.broadcast_to(reward, shape).copy()
 

@@ -51,7 +51,9 @@ from dualarm_env.envs.carry.layout import (
 )
 from dualarm_env.envs.carry.params import ACTION_MODES, PARAM_NAMES, EnvParams, ReadOnlyParam
 from dualarm_env.envs.carry.residual import ResidualBase
-from dualarm_env.envs.carry.tasks import TASK_PRESETS, hold, pose_table
+from dualarm_env.envs.carry.task import CarryTask
+from dualarm_env.envs.carry.tasks import TASK_PRESETS, hold
+from dualarm_env.envs.task import StepState, Task
 from dualarm_env.exceptions import InvalidInput, ResetNeeded
 from dualarm_env.robot import kinematics as K
 from dualarm_env.robot import model as M
@@ -61,7 +63,6 @@ __all__ = ["DualArmCarryEnv", "ACTION_MODES", "TASK_PRESETS", "sync_horizon"]
 _DEFAULT_HORIZON = 250  # steps (5 s): the registered TimeLimit and a raw env's horizon
 
 _SETTLE_STEPS = 100  # physics steps (0.1 s) the arms settle under the payload at reset
-_MAX_GOAL_DRAWS = 16  # redraws of a goal closer than min_goal_distance to the start
 
 
 class DualArmCarryEnv(MujocoEnv):
@@ -291,6 +292,9 @@ class DualArmCarryEnv(MujocoEnv):
         "render_modes": ["human", "rgb_array", "depth_array"],
         "mujoco_version": mujoco.__version__,
     }
+    #: What the task defines (start and goal, reward, success, termination, its observation
+    #: entries): a :class:`~dualarm_env.envs.task.Task` subclass; a new task's env overrides it.
+    task_class: type[Task] = CarryTask
 
     def __init__(
         self,
@@ -308,14 +312,19 @@ class DualArmCarryEnv(MujocoEnv):
         validate_render(render_mode, width, height, camera_name, camera_id)
         if camera_name is None and camera_id is None:
             camera_name = "front"
-        self._task = dict(TASK_PRESETS[self.params.task])
-        self._table = pose_table(self.params.task)
+        self.task_impl: Task = self.task_class(self)  # what the task defines (dualarm_env.envs.task)
         self._n_act = 6 if self.params.action_mode in ("master", "object") else 12
         residual, second = self.params.residual_base is not None, self._second_order(self.params)
         integ = self.params.action_integrator is not None
         self._obs_low, self._obs_high = obs_bounds(self._n_act, residual=residual, second_order=second or integ)
         self._filter_sl = filter_slice(self._n_act, residual) if second else None
         self._rate_sl = filter_slice(self._n_act, residual) if integ else None
+        self._task_sl = None  # the task's own observation entries, last
+        if self.task_impl.obs_fields:
+            n0, fields = len(self._obs_low), self.task_impl.obs_fields
+            self._task_sl = slice(n0, n0 + sum(f.size for f in fields))
+            self._obs_low = np.concatenate([self._obs_low, *(np.full(f.size, f.low, np.float32) for f in fields)])
+            self._obs_high = np.concatenate([self._obs_high, *(np.full(f.size, f.high, np.float32) for f in fields)])
         observation_space = spaces.Box(self._obs_low, self._obs_high, dtype=np.float32)
         MujocoEnv.__init__(
             self,
@@ -444,7 +453,6 @@ class DualArmCarryEnv(MujocoEnv):
         # Third difference of the joint history at the control rate, per newest ring slot i.
         coef = np.array([1.0, -3.0, 3.0, -1.0]) / self._dt_ctrl**3
         self._jerk_coef = np.array([[coef[(i - j) % 4] for j in range(4)] for i in range(4)])
-        self._success_rot_tol = math.radians(p.success_rot_tol_deg)
         self._obs_low64 = self._obs_low.astype(np.float64)
         self._obs_high64 = self._obs_high.astype(np.float64)
         self._obs_buf = np.zeros(self._obs_low.shape)
@@ -475,7 +483,6 @@ class DualArmCarryEnv(MujocoEnv):
             [m.body(int(m.geom_bodyid[g])).name in robot or g == self._obj_geom for g in range(m.ngeom)]
         )
         self._dwell_needed = max(1, math.ceil(p.rest_dwell / self.dt - 1e-9))  # control steps
-        self._rest_criterion = p.success_criterion == "rest"
         self._kp0 = m.actuator_gainprm[:12, 0].copy()
         self._bias0 = m.actuator_biasprm[:12, 1:3].copy()
         self._damping0 = m.dof_damping[:12].copy()
@@ -484,7 +491,6 @@ class DualArmCarryEnv(MujocoEnv):
         self._bias = np.zeros(12)
         self._cmd_fifo: deque = deque()
         self._obs_fifo: deque = deque()
-        self._dwell = 0
 
     # Attributes that are views into MuJoCo's buffers (or into self._jac): pickling would turn
     # them into copies, so they are dropped from the state and bound again on unpickling.
@@ -704,6 +710,8 @@ class DualArmCarryEnv(MujocoEnv):
         mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
         self._elapsed += 1
         obs, finite, n_warn = self._observe(c, a)
+        if self._task_sl is not None:
+            self.task_impl.observe(obs[self._task_sl])
         physics_error = self._physics_error(finite, n_warn)
         broke = self._check_grip()  # on a break, obs and info keep the wrench that broke it
         n_col, depth = self._self_collisions() if self.data.ncon else (0, 0.0)
@@ -729,12 +737,7 @@ class DualArmCarryEnv(MujocoEnv):
         self._command = c
         if self.render_mode == "human":
             self.render()
-        p = self._p
-        terminated = (
-            (broke and p.terminate_on_grasp_break)
-            or (info["is_success"] and p.terminate_on_success)
-            or (n_col > 0 and p.terminate_on_collision)
-        )
+        terminated = self.task_impl.terminated(self._last_state, info["is_success"])
         if terminated or physics_error is not None:
             self._needs_reset = "the episode has ended (terminated or physics error): call reset() before step()"
         return obs, reward, terminated, physics_error is not None, info
@@ -826,49 +829,31 @@ class DualArmCarryEnv(MujocoEnv):
         vx, vy, vz, wx, wy, wz = self._qvel[o : o + 6].tolist()
         return math.sqrt(vx * vx + vy * vy + vz * vz), math.sqrt(wx * wx + wy * wy + wz * wz)
 
-    def _get_rew(self, broke: bool, n_collisions: int = 0):
-        m, p = self._m, self._p
-        pos_err, rot_err, f_int = m[MEAS_POS_ERR], m[MEAS_ROT_ERR], m[MEAS_F_INT]
-        in_tol = pos_err < p.success_pos_tol and rot_err < self._success_rot_tol and self._both_ok
+    def _step_state(self, broke: bool, n_collisions: int) -> StepState:
+        m = self._m
         v_lin, v_ang = self._bar_speeds()
-        if in_tol and v_lin < p.rest_linear_speed and v_ang < p.rest_angular_speed:
-            self._dwell += 1
-        else:
-            self._dwell = 0
-        success = in_tol and (self._dwell >= self._dwell_needed or not self._rest_criterion)
-        # mean squared jerk of the 12 joints (third differences need 3 steps of history)
-        jerk_term = -p.joint_jerk_weight * m[MEAS_JERK_SQ] / 12.0 if self._elapsed >= 3 else 0.0
-        r_pos = -p.pos_weight * pos_err
-        r_rot = -p.rot_weight * rot_err
-        r_success = p.success_weight if success else 0.0
-        r_rate = -p.action_rate_weight * m[MEAS_ACTION_RATE]
-        r_force = -p.internal_force_weight * abs(f_int)
-        r_drop = -p.drop_weight if broke else 0.0
-        r_collision = -p.collision_weight if n_collisions else 0.0
-        r_cmd_jerk = -p.command_jerk_weight * self._integrator.jerk_cost() if self._integrator is not None else 0.0
-        reward = r_pos + r_rot + r_success + r_rate + jerk_term + r_force + r_drop + r_collision + r_cmd_jerk
-        info = {
-            "reward_pos": r_pos,
-            "reward_rot": r_rot,
-            "reward_success": r_success,
-            "reward_action_rate": r_rate,
-            "reward_joint_jerk": jerk_term,
-            "reward_internal_force": r_force,
-            "reward_drop": r_drop,
-            "reward_collision": r_collision,
-            "reward_command_jerk": r_cmd_jerk,
-            "is_success": success,
-            "in_tolerance": in_tol,
-            "object_speed": v_lin,
-            "object_angular_speed": v_ang,
-            "dwell": self._dwell * self.dt,
-            "pos_error": pos_err,
-            "rot_error": rot_err,
-            "grasp_error_pos": m[MEAS_GRASP_POS],
-            "grasp_error_rot": m[MEAS_GRASP_ROT],
-            "internal_force": f_int,
-            "grasp_force": (m[MEAS_FORCE_L], m[MEAS_FORCE_R]),
-        }
+        return StepState(
+            m[MEAS_POS_ERR], m[MEAS_ROT_ERR], self._both_ok, broke, n_collisions, v_lin, v_ang, m[MEAS_JERK_SQ],
+            m[MEAS_ACTION_RATE], m[MEAS_F_INT], self._integrator.jerk_cost() if self._integrator is not None else 0.0,
+            self._elapsed,
+        )  # fmt: skip
+
+    def _get_rew(self, broke: bool, n_collisions: int = 0):
+        """``(reward, info)`` of the step: the task's terms and success, then what every task reports."""
+        s = self._step_state(broke, n_collisions)
+        reward, info, _ = self.task_impl.reward(s)
+        m = self._m
+        info.update(
+            object_speed=s.object_speed,
+            object_angular_speed=s.object_angular_speed,
+            pos_error=s.pos_error,
+            rot_error=s.rot_error,
+            grasp_error_pos=m[MEAS_GRASP_POS],
+            grasp_error_rot=m[MEAS_GRASP_ROT],
+            internal_force=s.internal_force,
+            grasp_force=(m[MEAS_FORCE_L], m[MEAS_FORCE_R]),
+        )
+        self._last_state = s
         return reward, info
 
     # ------------------------------------------------------------------ reset
@@ -908,7 +893,7 @@ class DualArmCarryEnv(MujocoEnv):
                     "home pose within the joint limits and away from singularities)"
                 )
         if start is None or goal is None:
-            T_s, q_s, T_g = self._sample_task(rng, T_start, q_start)
+            T_s, q_s, T_g = self.task_impl.sample_poses(rng, T_start, q_start)
             T_start, q_start = T_s, q_s
             if goal is None:
                 T_goal = T_g
@@ -937,13 +922,15 @@ class DualArmCarryEnv(MujocoEnv):
         # reset's info and the first step report them as a physics error.
         self._warn0 = 0
         self._needs_reset = ""
-        self._dwell = 0
+        self.task_impl.reset()
         self._prev_action = np.zeros(self._n_act)
         self._q_hist[:] = d.qpos[:12]
         self._hist_i = 0
         self._elapsed = 0
         self._command = np.zeros(self._n_act)
         obs, _, _ = self._observe(self._command, self._prev_action)
+        if self._task_sl is not None:
+            self.task_impl.observe(obs[self._task_sl])
         self._cmd_fifo = deque(np.zeros(self._n_act) for _ in range(self._p.action_latency))
         self._obs_fifo = deque()
         if self._noisy or self._p.observation_delay:
@@ -1025,18 +1012,6 @@ class DualArmCarryEnv(MujocoEnv):
         m.body_mass[self._obj_body] = mass
         m.body_inertia[self._obj_body] = self._nominal_inertia * (mass / self._nominal_mass)
         m.body_ipos[self._obj_body] = self._nominal_ipos + com
-
-    def _sample_task(self, rng, T_start=None, q_start=None):
-        """(start pose, its joint angles, goal pose) drawn from the preset's pose table."""
-        poses, qs = self._table
-        if T_start is None:
-            i = int(rng.integers(len(poses)))
-            T_start, q_start = pose_from_7("start", poses[i]), qs[i].copy()
-        for _ in range(_MAX_GOAL_DRAWS):
-            j = int(rng.integers(len(poses)))
-            if np.linalg.norm(poses[j, :3] - T_start[:3, 3]) >= self._task["min_goal_distance"]:
-                break
-        return T_start, q_start, pose_from_7("goal", poses[j])
 
 
 for _name in PARAM_NAMES:
