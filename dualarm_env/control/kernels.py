@@ -18,6 +18,7 @@ matrices are row-major 3x3; quaternions are (w, x, y, z), MuJoCo's order.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -43,7 +44,12 @@ def jit(f):
 
 
 __all__ = [
-    "MODE_IDS",
+    "KERNEL_MASTER",
+    "KERNEL_OBJECT",
+    "KERNEL_PROJECTED",
+    "KERNEL_FREE",
+    "RateInputs",
+    "rate_inputs",
     "project",
     "projection_parameters",
     "HAVE_NUMBA",
@@ -54,7 +60,13 @@ __all__ = [
     "jit",
 ]
 
-MODE_IDS = {"master": 0, "object": 1, "projected": 2, "free": 3}
+# The branches of joint_rates, one per action mode; the registry
+# (:data:`dualarm_env.control.modes.ACTION_MODES`) maps each mode's name to its branch. Never
+# renumber one: numba's on-disk cache does not see a changed constant, only a changed file.
+KERNEL_MASTER = 0
+KERNEL_OBJECT = 1
+KERNEL_PROJECTED = 2
+KERNEL_FREE = 3
 
 # joint_rates' parameter vector ``prm``, by name (see projection_parameters).
 PRM_MAX_JOINT_SPEED = 0
@@ -88,33 +100,52 @@ def projection_parameters(
     return prm
 
 
-def project(inp: P.ProjectionInputs) -> tuple[np.ndarray, float, float, float]:
-    """:func:`joint_rates` on a :class:`~dualarm_env.control.projection.ProjectionInputs`:
-    ``(qd (12,) [rad/s], scale, cond_left, cond_right)``, what the env's step computes."""
+class RateInputs(NamedTuple):
+    """What :func:`joint_rates` reads besides the action, by name (a numba-typed NamedTuple).
+
+    The env builds one at construction from its own buffers (views into the scratch MuJoCo data
+    and its Jacobian array, which ``_ref_kinematics`` rewrites in place each step), so a step
+    passes it without allocating; :func:`rate_inputs` builds one from a
+    :class:`~dualarm_env.control.projection.ProjectionInputs`. Frames and units: the module docstring.
+    """
+
+    mode: int  # the kernel branch, KERNEL_* (the registry's ActionMode.kernel_id)
+    J_l: np.ndarray  # (6, 6) left tool Jacobian at q_ref
+    J_r: np.ndarray  # (6, 6) right tool Jacobian at q_ref
+    GJ_l: np.ndarray  # (6, 6) the left chain's Jacobian at the right tool point, G(r) J_l (unused in free mode)
+    p_l: np.ndarray  # (3,) left tool point at q_ref [m]
+    R_l: np.ndarray  # (3, 3) left tool orientation at q_ref
+    p_r: np.ndarray  # (3,) right tool point at q_ref [m]
+    R_r: np.ndarray  # (3, 3)
+    l_R_r: np.ndarray  # (3, 3) right grasp frame in the left one
+    l_p_r: np.ndarray  # (3,) [m]
+    l_p_obj: np.ndarray  # (3,) object origin in the left grasp frame [m]
+    q_ref: np.ndarray  # (12,) joint reference [rad]
+    q_lo: np.ndarray  # (12,) joint lower limits [rad]
+    q_hi: np.ndarray  # (12,) joint upper limits [rad]
+    prm: np.ndarray  # (PRM_SIZE,) projection_parameters, named PRM_*
+
+
+def rate_inputs(inp: P.ProjectionInputs) -> RateInputs:
+    """The :class:`RateInputs` of a :class:`~dualarm_env.control.projection.ProjectionInputs` (contiguous copies)."""
+    from dualarm_env.control.modes import ACTION_MODES  # the registry imports this module
+
+    c = np.ascontiguousarray
     prm = projection_parameters(
         inp.max_joint_speed, inp.max_object_speed, inp.max_object_angular_speed, inp.closure_gain, inp.dt
     )
-    qd = np.empty(12)
-    c = np.ascontiguousarray
-    scale, cond_l, cond_r = joint_rates(
-        MODE_IDS[inp.mode],
-        c(inp.action, dtype=float),
-        c(inp.J_l),
-        c(inp.J_r),
-        c(inp.GJ_l),
-        c(inp.p_l),
-        c(inp.R_l),
-        c(inp.p_r),
-        c(inp.R_r),
-        c(inp.l_R_r),
-        c(inp.l_p_r),
-        c(inp.l_p_obj),
-        c(inp.q_ref),
-        c(inp.q_lo),
-        c(inp.q_hi),
+    return RateInputs(
+        ACTION_MODES[inp.mode].kernel_id,
+        *(c(getattr(inp, name)) for name in RateInputs._fields[1:-1]),
         prm,
-        qd,
     )
+
+
+def project(inp: P.ProjectionInputs) -> tuple[np.ndarray, float, float, float]:
+    """:func:`joint_rates` on a :class:`~dualarm_env.control.projection.ProjectionInputs`:
+    ``(qd (12,) [rad/s], scale, cond_left, cond_right)``, what the env's step computes."""
+    qd = np.empty(12)
+    scale, cond_l, cond_r = joint_rates(rate_inputs(inp), np.ascontiguousarray(inp.action, dtype=float), qd)
     return qd, scale, cond_l, cond_r
 
 
@@ -289,19 +320,18 @@ def _cholesky_solve(M, b, out):
 
 
 @jit
-def joint_rates(mode, a, J_l, J_r, GJ_l, p_l, R_l, p_r, R_r, l_R_r, l_p_r, l_p_obj, q_ref, q_lo, q_hi, prm, qd):
+def joint_rates(x, a, qd):
     """Both arms' joint rates ``qd`` (12,) [rad/s] from the action ``a``: the projection.
 
-    ``mode``: :data:`MODE_IDS`. ``J_l``, ``J_r``: (6, 6) tool Jacobians at ``q_ref``; ``GJ_l``:
-    the left chain's Jacobian at the right tool point (``G(r) J_l``); ``p``/``R``: tool poses at
-    ``q_ref``; ``l_R_r``, ``l_p_r``: the right grasp frame in the left one; ``l_p_obj``: the object
-    origin in the left grasp frame. ``prm``: :func:`projection_parameters` (named ``PRM_*``).
-
-    Returns ``(scale, cond_left, cond_right)``. Same arithmetic as
+    ``x``: the :class:`RateInputs` (the mode's branch ``x.mode``, the Jacobians, poses and limits
+    at the joint reference, the parameters ``x.prm``). Returns ``(scale, cond_left, cond_right)``. Same arithmetic as
     :func:`dualarm_env.control.projection.master_slave` / ``object_twist`` /
     ``project_joint_velocities``, then ``residual_scale`` (only when damping was applied) and
     ``feasible_scale``.
     """
+    mode, prm, q_ref, q_lo, q_hi = x.mode, x.prm, x.q_ref, x.q_lo, x.q_hi
+    J_l, J_r, GJ_l = x.J_l, x.J_r, x.GJ_l
+    p_l, R_l, p_r, R_r, l_R_r, l_p_r, l_p_obj = x.p_l, x.R_l, x.p_r, x.R_r, x.l_R_r, x.l_p_r, x.l_p_obj
     v, v_obj, w_obj = prm[PRM_MAX_JOINT_SPEED], prm[PRM_MAX_OBJECT_SPEED], prm[PRM_MAX_OBJECT_ANGULAR_SPEED]
     gain, inv_dt = prm[PRM_CLOSURE_GAIN], prm[PRM_INV_DT]
     eps, lam_max, delta = prm[PRM_PINV_EPS], prm[PRM_PINV_LAMBDA_MAX], prm[PRM_PROJECTION_DAMPING]
@@ -323,7 +353,7 @@ def joint_rates(mode, a, J_l, J_r, GJ_l, p_l, R_l, p_r, R_r, l_R_r, l_p_r, l_p_o
     lam2_r, smin_r, smax_r = _damping(Sr, eps, lam_max)
     cond_l = _cond(smin_l, smax_l)
     cond_r = _cond(smin_r, smax_r)
-    if mode == 3:  # free: per-joint clip, no projection
+    if mode == KERNEL_FREE:  # free: per-joint clip, no projection
         for i in range(12):
             qd[i] = min(max(v * a[i], lo[i]), hi[i])
         return 1.0, cond_l, cond_r
@@ -334,7 +364,7 @@ def joint_rates(mode, a, J_l, J_r, GJ_l, p_l, R_l, p_r, R_r, l_R_r, l_p_r, l_p_o
     u_fb = np.zeros(12)
     damped = False
     y = np.empty(6)
-    if mode == 0:  # master: J_r qd_r = G(r) J_l qd_l + k e
+    if mode == KERNEL_MASTER:  # master: J_r qd_r = G(r) J_l qd_l + k e
         for i in range(6):
             u_ff[i] = v * a[i]
         for i in range(6):
@@ -345,7 +375,7 @@ def joint_rates(mode, a, J_l, J_r, GJ_l, p_l, R_l, p_r, R_r, l_R_r, l_p_r, l_p_o
         _pinv_apply(Wr, Sr, Vr, lam2_r, y, u_ff, 6)
         _pinv_apply(Wr, Sr, Vr, lam2_r, fb, u_fb, 6)
         damped = lam2_r > 0.0
-    elif mode == 1:  # object twist: each hand J qd = G(r_hand) twist, right + k e
+    elif mode == KERNEL_OBJECT:  # object twist: each hand J qd = G(r_hand) twist, right + k e
         twist = np.empty(6)
         for i in range(3):
             twist[i] = v_obj * a[i]
@@ -367,7 +397,7 @@ def joint_rates(mode, a, J_l, J_r, GJ_l, p_l, R_l, p_r, R_r, l_R_r, l_p_r, l_p_o
         _pinv_apply(Wr, Sr, Vr, lam2_r, y, u_ff, 6)
         _pinv_apply(Wr, Sr, Vr, lam2_r, fb, u_fb, 6)
         damped = lam2_l > 0.0 or lam2_r > 0.0
-    else:  # projected: u* = u - A^T (A A^T + d^2 I)^-1 (A u - b), A = [G J_l, -J_r], b = -k e
+    elif mode == KERNEL_PROJECTED:  # u* = u - A^T (A A^T + d^2 I)^-1 (A u - b), A = [G J_l, -J_r], b = -k e
         A = np.empty((6, 12))
         for i in range(6):
             for j in range(6):

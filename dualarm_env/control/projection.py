@@ -33,6 +33,11 @@ import numpy as np
 __all__ = [
     "ProjectionInputs",
     "joint_rates",
+    "rates_master",
+    "rates_object",
+    "rates_projected",
+    "rates_free",
+    "closure_twist",
     "RESIDUAL_LINEAR",
     "RESIDUAL_ANGULAR",
     "PINV_EPS",
@@ -211,7 +216,7 @@ class ProjectionInputs:
     the env runs), so the two can be compared on the same input.
     """
 
-    mode: str  # "master", "object", "projected" or "free"
+    mode: str  # a name in the registry, dualarm_env.control.modes.ACTION_MODES
     action: np.ndarray  # (6,) or (12,) the command in [-1, 1]
     q_ref: np.ndarray  # (12,) joint reference [rad]
     q_lo: np.ndarray  # (12,) joint lower limits [rad]
@@ -245,39 +250,60 @@ def closure_twist(inp: ProjectionInputs) -> np.ndarray:
     return inp.closure_gain * np.concatenate([inp.p_l + inp.R_l @ inp.l_p_r - inp.p_r, rv])
 
 
+# Each mode's reference: ``(u_ff (12,), u_fb (12,), damped)`` of the command ``s u_ff + u_fb``
+# from the action ``a`` (float array); the mode's ActionMode.reference in the registry.
+def rates_master(inp: ProjectionInputs, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Master rates ``v a``, the slave's through the damped inverse (:func:`master_slave`)."""
+    J_r_pinv, _, damped = damped_pinv_info(inp.J_r)
+    u_ff, u_fb = master_slave(inp.max_joint_speed * a, inp.J_l, J_r_pinv, inp.p_r - inp.p_l, closure_twist(inp))
+    return u_ff, u_fb, damped
+
+
+def rates_object(inp: ProjectionInputs, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+    """The object twist ``(max_object_speed a[:3], max_object_angular_speed a[3:])`` (:func:`object_twist`)."""
+    J_l_pinv, _, damped_l = damped_pinv_info(inp.J_l)
+    J_r_pinv, _, damped_r = damped_pinv_info(inp.J_r)
+    twist = np.concatenate([inp.max_object_speed * a[:3], inp.max_object_angular_speed * a[3:]])
+    p_o = inp.p_l + inp.R_l @ inp.l_p_obj
+    u_ff, u_fb = object_twist(twist, J_l_pinv, J_r_pinv, inp.p_l - p_o, inp.p_r - p_o, closure_twist(inp))
+    return u_ff, u_fb, damped_r or damped_l
+
+
+def rates_projected(inp: ProjectionInputs, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Both arms' rates ``v a`` projected onto the constraint (:func:`project_joint_velocities`; no inverse, never damped)."""
+    r = inp.p_r - inp.p_l
+    u_ff, u_fb = project_joint_velocities(inp.max_joint_speed * a, inp.J_l, inp.J_r, r, closure_twist(inp))
+    return u_ff, u_fb, False
+
+
+def rates_free(inp: ProjectionInputs, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Both arms' rates ``v a`` unconstrained: all feedback-like, so :func:`feasible_scale` clips them per joint."""
+    return np.zeros(12), inp.max_joint_speed * a, False
+
+
 def joint_rates(inp: ProjectionInputs) -> tuple[np.ndarray, float, float, float, bool]:
     """The whole projection of one step, in numpy: ``(qd (12,) [rad/s], scale, cond_l, cond_r, damped)``.
 
     Per-joint rate bounds from the speed limit and the distance to the joint limits; the mode's
-    feed-forward and feedback parts; near a singularity (damped inverse) the residual bound;
-    then the largest feasible scale. The twist transfer is ``twist_transfer(r) @ J_l`` here,
-    not the kernel's point Jacobian ``GJ_l``, and the SVDs are numpy's.
+    feed-forward and feedback parts (its registered reference, ``rates_<mode>``); near a
+    singularity (damped inverse) the residual bound; then the largest feasible scale. The twist
+    transfer is ``twist_transfer(r) @ J_l`` here, not the kernel's point Jacobian ``GJ_l``, and
+    the SVDs are numpy's.
     """
+    from dualarm_env.control.modes import ACTION_MODES  # the registry imports this module
+
+    mode = ACTION_MODES.get(inp.mode)
+    if mode is None:
+        names = list(ACTION_MODES)
+        raise ValueError(f"mode {inp.mode!r} is invalid: expected {', '.join(names[:-1])} or {names[-1]}")
     v = inp.max_joint_speed
     lo = np.clip((inp.q_lo - inp.q_ref) / inp.dt, -v, v)
     hi = np.clip((inp.q_hi - inp.q_ref) / inp.dt, -v, v)
-    a = np.asarray(inp.action, dtype=float)
     cond_l, cond_r = condition_number(inp.J_l), condition_number(inp.J_r)
-    if inp.mode == "free":
-        return np.clip(v * a, lo, hi), 1.0, cond_l, cond_r, False
-    fb = closure_twist(inp)
-    r = inp.p_r - inp.p_l
-    J_r_pinv, _, damped = damped_pinv_info(inp.J_r)
-    if inp.mode == "master":
-        u_ff, u_fb = master_slave(v * a, inp.J_l, J_r_pinv, r, fb)
-    elif inp.mode == "object":
-        J_l_pinv, _, damped_l = damped_pinv_info(inp.J_l)
-        damped = damped or damped_l
-        twist = np.concatenate([inp.max_object_speed * a[:3], inp.max_object_angular_speed * a[3:]])
-        p_o = inp.p_l + inp.R_l @ inp.l_p_obj
-        u_ff, u_fb = object_twist(twist, J_l_pinv, J_r_pinv, inp.p_l - p_o, inp.p_r - p_o, fb)
-    elif inp.mode == "projected":
-        u_ff, u_fb = project_joint_velocities(v * a, inp.J_l, inp.J_r, r, fb)
-        damped = False
-    else:
-        raise ValueError(f"mode {inp.mode!r} is invalid: expected master, object, projected or free")
+    u_ff, u_fb, damped = mode.reference(inp, np.asarray(inp.action, dtype=float))
     s_max = 1.0
     if damped:
+        r = inp.p_r - inp.p_l
         s_max = residual_scale(constraint_residual(u_ff, inp.J_l, inp.J_r, r), RESIDUAL_LINEAR, RESIDUAL_ANGULAR)
     s, qd = feasible_scale(u_ff, u_fb, lo, hi, s_max)
     return qd, s, cond_l, cond_r, damped

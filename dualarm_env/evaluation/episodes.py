@@ -23,6 +23,7 @@ import gymnasium as gym
 import numpy as np
 
 from dualarm_env.common.config import load_env_config
+from dualarm_env.control.modes import ACTION_MODES
 from dualarm_env.envs.carry.layout import OBS
 from dualarm_env.envs.carry.params import PARAM_NAMES, EnvParams
 from dualarm_env.envs.carry.ruckig_carry import RuckigCarryPolicy
@@ -506,7 +507,7 @@ def _scripted_spec(
             object_mass_range=tuple(defaults["object_mass_range"]),
             com_offset_range=float(defaults["com_offset_range"]),
         ),
-        n_act=6 if mode in ("master", "object") else 12,
+        n_act=ACTION_MODES[mode].size,
     )
 
 

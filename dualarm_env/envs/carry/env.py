@@ -23,6 +23,7 @@ from gymnasium.wrappers import TimeLimit
 from dualarm_env.control import kernels as kernels
 from dualarm_env.control import projection as P
 from dualarm_env.control.integrator import JerkIntegrator
+from dualarm_env.control.modes import ACTION_MODES as MODES
 from dualarm_env.envs.carry import measure
 from dualarm_env.envs.carry.checks import (
     check_action,
@@ -93,7 +94,8 @@ class DualArmCarryEnv(MujocoEnv):
     appends ``d_t`` to the observation. With ``action_integrator="jerk"`` the action is instead the
     command's jerk, ``c`` integrated twice within rate and jerk limits (``command_max_acceleration``
     [1/s], ``command_max_jerk`` [1/s^2], :mod:`dualarm_env.control.integrator`), its rate observed.
-    With ``v = max_joint_speed`` [rad/s]:
+    With ``v = max_joint_speed`` [rad/s] (the modes are the registry
+    :data:`dualarm_env.control.modes.ACTION_MODES`; a test holds this table to it):
 
     | action_mode | dim | meaning of the action |
     |---|---|---|
@@ -313,7 +315,7 @@ class DualArmCarryEnv(MujocoEnv):
         if camera_name is None and camera_id is None:
             camera_name = "front"
         self.task_impl: Task = self.task_class(self)  # what the task defines (dualarm_env.envs.task)
-        self._n_act = 6 if self.params.action_mode in ("master", "object") else 12
+        self._n_act = MODES[self.params.action_mode].size
         residual, second = self.params.residual_base is not None, self._second_order(self.params)
         integ = self.params.action_integrator is not None
         self._obs_low, self._obs_high = obs_bounds(self._n_act, residual=residual, second_order=second or integ)
@@ -433,8 +435,8 @@ class DualArmCarryEnv(MujocoEnv):
         # chain at the right tool point (G(r) J_l); see _ref_kinematics.
         self._jac = np.zeros((3, 6, m.nv))
         p = self._p
-        self._need_gj = p.action_mode != "free"
-        self._mode_id = kernels.MODE_IDS[p.action_mode]
+        self._need_gj = MODES[p.action_mode].needs_left_jacobian_at_right_tool
+        self._mode_id = MODES[p.action_mode].kernel_id
         self._prm = kernels.projection_parameters(
             p.max_joint_speed, p.max_object_speed, p.max_object_angular_speed, p.closure_gain, self.dt
         )
@@ -467,6 +469,7 @@ class DualArmCarryEnv(MujocoEnv):
         self._rel0 = np.eye(4)
         self._rel0_R = np.eye(3)
         self._rel0_p = np.zeros(3)
+        self._goal_pos, self._goal_quat = np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0])
         self._warn0 = 0
         self._needs_reset = "call reset() before step()"
         self._setup_contacts_and_imperfections()
@@ -506,6 +509,8 @@ class DualArmCarryEnv(MujocoEnv):
         "_J_r",
         "_GJ_l",
         "_jac_rows",
+        "_rate_in",
+        "_obs_in",
     )
 
     def _bind_views(self) -> None:
@@ -524,6 +529,19 @@ class DualArmCarryEnv(MujocoEnv):
         self._poses = (d.site_xpos[sl], d.site_xmat[sl].reshape(3, 3), d.site_xpos[sr], d.site_xmat[sr].reshape(3, 3))
         self._J_l, self._J_r, self._GJ_l = jac[0, :, :6], jac[1, :, 6:12], jac[2, :, :6]
         self._jac_rows = tuple((jac[k, :3], jac[k, 3:]) for k in range(3))
+        # The kernels' named inputs: these very buffers, which the step rewrites in place.
+        (p_l, R_l, p_r, R_r), (mp_l, mR_l, mp_r, mR_r) = self._ref_poses, self._poses
+        self._rate_in = kernels.RateInputs(
+            mode=self._mode_id, J_l=self._J_l, J_r=self._J_r, GJ_l=self._GJ_l, p_l=p_l, R_l=R_l, p_r=p_r, R_r=R_r,
+            l_R_r=self._l_R_r, l_p_r=self._l_p_r, l_p_obj=self._l_p_obj, q_ref=self._q_ref, q_lo=self._q_lo,
+            q_hi=self._q_hi, prm=self._prm,
+        )  # fmt: skip
+        self._obs_in = measure.ObserveBuffers(
+            p_l=mp_l, R_l=mR_l, p_r=mp_r, R_r=mR_r, rel0_R=self._rel0_R, rel0_p=self._rel0_p, qpos=self._qpos,
+            qvel=self._qvel, obj=self._obj_qpos, goal_pos=self._goal_pos, goal_quat=self._goal_quat,
+            q_hist=self._q_hist, jerk_coef=self._jerk_coef, warnings=self._warn_n, lo=self._obs_low64,
+            hi=self._obs_high64, buf=self._obs_buf, meas=self._meas,
+        )  # fmt: skip
 
     def __getstate__(self):
         state = self.__dict__.copy()
@@ -536,15 +554,15 @@ class DualArmCarryEnv(MujocoEnv):
         self._bind_views()
 
     # ------------------------------------------------------------------ kinematics of q_ref
-    def _ref_kinematics(self) -> None:
-        """Kinematics of the joint reference ``q_ref`` in the scratch data.
+    def _ref_kinematics(self, q_ref: np.ndarray) -> None:
+        """Kinematics of the joint reference ``q_ref`` (12,) in the scratch data.
 
         Fills the tool poses ``_ref_poses``, the tool Jacobians ``_J_l``, ``_J_r`` (world frame,
-        rows (v, w)) and, except in "free" mode, ``_GJ_l = G(r) J_l``: the left chain's Jacobian
-        at the right tool point (``v_r = v_l + w_l x r``), which MuJoCo computes directly.
+        rows (v, w)) and, where the mode needs it (its registry entry), ``_GJ_l = G(r) J_l``: the
+        left chain's Jacobian at the right tool point (``v_r = v_l + w_l x r``), which MuJoCo computes directly.
         """
         m, ref = self.model, self._ref
-        self._ref_qpos[:] = self._q_ref
+        self._ref_qpos[:] = q_ref
         mujoco.mj_kinematics(m, ref)
         mujoco.mj_comPos(m, ref)
         (pl, rl), (pr, rr), (pg, rg) = self._jac_rows
@@ -565,28 +583,9 @@ class DualArmCarryEnv(MujocoEnv):
         :func:`dualarm_env.control.kernels.joint_rates` (compiled); :mod:`dualarm_env.control.projection` holds
         the numpy reference of each mode, and the tests check the two against each other.
         """
-        self._ref_kinematics()
-        p_l, R_l, p_r, R_r = self._ref_poses
+        self._ref_kinematics(self._q_ref)
         qd = np.empty(12)
-        scale, cond_l, cond_r = kernels.joint_rates(
-            self._mode_id,
-            action,
-            self._J_l,
-            self._J_r,
-            self._GJ_l,
-            p_l,
-            R_l,
-            p_r,
-            R_r,
-            self._l_R_r,
-            self._l_p_r,
-            self._l_p_obj,
-            self._q_ref,
-            self._q_lo,
-            self._q_hi,
-            self._prm,
-            qd,
-        )
+        scale, cond_l, cond_r = kernels.joint_rates(self._rate_in, action, qd)
         return qd, scale, cond_l, cond_r
 
     def projection_inputs(self, action, q_ref=None) -> P.ProjectionInputs:
@@ -598,12 +597,7 @@ class DualArmCarryEnv(MujocoEnv):
         """
         a = self._check_action(action)
         q = self._q_ref.copy() if q_ref is None else vector("q_ref", q_ref, 12)
-        saved = self._q_ref
-        self._q_ref = q
-        try:
-            self._ref_kinematics()
-        finally:
-            self._q_ref = saved
+        self._ref_kinematics(q)
         p_l, R_l, p_r, R_r = (x.copy() for x in self._ref_poses)
         p = self._p
         return P.ProjectionInputs(
@@ -766,37 +760,12 @@ class DualArmCarryEnv(MujocoEnv):
             f = self.data.efc_force[:12]  # weld forces on the hands, left then right
         else:
             f = -self.grasp_wrenches().ravel()
-        p_l, R_l, p_r, R_r = self._poses
         obs = np.empty(self._obs_buf.shape, np.float32)
         self._hist_i = slot = (self._hist_i + 1) & 3
         finite, n_warn = measure.observe(
-            f,
-            p_l,
-            R_l,
-            p_r,
-            R_r,
-            self._rel0_R,
-            self._rel0_p,
-            self._both_ok,
-            self._qpos,
-            self._qvel,
-            self._obj_qpos,
-            self._goal_pos,
-            self._goal_quat,
-            min(self._elapsed / self._horizon, 1.0),
-            command,
-            action,
-            self._prev_action,
-            self._q_hist,
-            slot,
-            self._jerk_coef,
-            self._warn_n,
-            self._obs_low64,
-            self._obs_high64,
-            self._obs_buf,
-            obs,
-            self._meas,
-        )
+            self._obs_in, f, self._both_ok, min(self._elapsed / self._horizon, 1.0), command, action,
+            self._prev_action, slot, obs,
+        )  # fmt: skip
         self._m = self._meas.tolist()
         return obs, finite, n_warn
 
@@ -902,9 +871,9 @@ class DualArmCarryEnv(MujocoEnv):
         d.qpos[self._obj_qpos + 3 : self._obj_qpos + 7] = mat2quat(T_start[:3, :3])
         d.qvel[:] = 0
         d.ctrl[:12] = q_start
-        self._goal_pos = T_goal[:3, 3].copy()
+        self._goal_pos[:] = T_goal[:3, 3]  # in place: the kernels' named inputs hold these buffers
         self._goal_R = T_goal[:3, :3].copy()
-        self._goal_quat = mat2quat(self._goal_R)
+        self._goal_quat[:] = mat2quat(self._goal_R)
         self._obs_buf[OBS["goal_pos"]] = self._goal_pos
         self._obs_buf[OBS["goal_quat"]] = self._goal_quat
         d.mocap_pos[self._goal_mocap] = self._goal_pos
@@ -914,10 +883,10 @@ class DualArmCarryEnv(MujocoEnv):
         # does not start with the payload's sag transient.
         mujoco.mj_step(m, d, nstep=_SETTLE_STEPS)
         mujoco.mj_forward(m, d)
-        self._q_ref = np.array(q_start, dtype=float)
+        self._q_ref[:] = q_start
         self._rel0 = self._relative_hand_pose()
-        self._rel0_R = self._rel0[:3, :3].copy()
-        self._rel0_p = self._rel0[:3, 3].copy()
+        self._rel0_R[:] = self._rel0[:3, :3]
+        self._rel0_p[:] = self._rel0[:3, 3]
         # Warnings while settling (the counters were cleared by the keyframe reset) stay counted:
         # reset's info and the first step report them as a physics error.
         self._warn0 = 0

@@ -11,6 +11,7 @@ whose :func:`~dualarm_env.common.transforms.quat_error` the compiled goal error 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -39,7 +40,32 @@ from dualarm_env.envs.carry.layout import (
     OBS_QD,
 )
 
-__all__ = ["observe", "quat_error_into", "MEAS_SIZE"]
+__all__ = ["ObserveBuffers", "observe", "quat_error_into", "MEAS_SIZE"]
+
+
+class ObserveBuffers(NamedTuple):
+    """What :func:`observe` reads and writes besides the step's own values, by name (a
+    numba-typed NamedTuple). The env builds it once from its buffers (views into MuJoCo's data
+    and arrays it rewrites in place), so a step passes it without allocating."""
+
+    p_l: np.ndarray  # (3,) measured left tool point [m] (a view of site_xpos)
+    R_l: np.ndarray  # (3, 3) measured left tool orientation
+    p_r: np.ndarray  # (3,) measured right tool point [m]
+    R_r: np.ndarray  # (3, 3)
+    rel0_R: np.ndarray  # (3, 3) the hands' relative rotation at reset, R_l^T R_r
+    rel0_p: np.ndarray  # (3,) the right tool point in the left tool frame at reset [m]
+    qpos: np.ndarray  # MuJoCo's qpos
+    qvel: np.ndarray  # MuJoCo's qvel
+    obj: int  # the object's qpos address
+    goal_pos: np.ndarray  # (3,) [m]
+    goal_quat: np.ndarray  # (4,) (w, x, y, z)
+    q_hist: np.ndarray  # (4, 12) ring buffer of joint angles [rad]
+    jerk_coef: np.ndarray  # (4, 4) third-difference weights over dt^3, per newest slot
+    warnings: np.ndarray  # MuJoCo's warning counters
+    lo: np.ndarray  # float64 observation lower bounds
+    hi: np.ndarray  # float64 observation upper bounds
+    buf: np.ndarray  # float64 observation (its goal entries are written at reset)
+    meas: np.ndarray  # (MEAS_SIZE,) the measurements, named MEAS_* in layout
 
 
 @jit
@@ -72,47 +98,22 @@ def quat_error_into(a, i, b, j, out, k):
 
 
 @jit
-def observe(
-    f,
-    p_l,
-    R_l,
-    p_r,
-    R_r,
-    rel0_R,
-    rel0_p,
-    both_ok,
-    qpos,
-    qvel,
-    obj,
-    goal_pos,
-    goal_quat,
-    frac,
-    command,
-    action,
-    prev_action,
-    q_hist,
-    slot,
-    jerk_coef,
-    warnings,
-    lo,
-    hi,
-    buf,
-    obs,
-    meas,
-):
+def observe(x, f, both_ok, frac, command, action, prev_action, slot, obs):
     """Measurements and the observation after a step.
 
-    ``f`` (12,): the two welds' forces on the hands (MuJoCo's ``efc_force`` rows: force, torque
-    of the left, then the right; the object gets their negatives). ``p``/``R``: measured tool
-    poses; ``rel0_R``/``rel0_p``: the hands' relative pose at reset; ``obj``: the object's qpos
-    address; ``frac``: elapsed fraction; ``command``: the (smoothed) action the step applied,
-    observed; ``action``, ``prev_action``: the agent's, for the action change. ``q_hist`` (4, 12): ring buffer of joint angles,
-    this step's go into row ``slot``; ``jerk_coef[slot]`` weights its rows into the third
-    difference over dt^3. ``warnings``: MuJoCo's warning counters. Writes ``meas``
-    (:data:`~dualarm_env.envs.carry.layout.MEAS_SIZE` entries, named ``MEAS_*`` in :mod:`dualarm_env.envs.carry.layout`),
-    the float64 observation ``buf`` (its goal entries are left as they are) and ``obs`` = ``buf`` clipped to ``[lo, hi]`` as float32.
-    Returns ``(qpos and qvel are finite, total warning count)``.
+    ``x``: the :class:`ObserveBuffers`. ``f`` (12,): the two welds' forces on the hands (MuJoCo's
+    ``efc_force`` rows: force, torque of the left, then the right; the object gets their
+    negatives); ``both_ok``: both grasps hold (else the grasp error reads 0); ``frac``: elapsed
+    fraction; ``command``: the (smoothed) action the step applied, observed; ``action``,
+    ``prev_action``: the agent's, for the action change. This step's joint angles go into row
+    ``slot`` of ``x.q_hist``; ``x.jerk_coef[slot]`` weights its rows into the third difference.
+    Writes ``x.meas`` (named ``MEAS_*`` in :mod:`dualarm_env.envs.carry.layout`), the float64
+    observation ``x.buf`` (its goal entries are left as they are) and ``obs`` = ``x.buf`` clipped
+    to ``[x.lo, x.hi]`` as float32. Returns ``(qpos and qvel are finite, total warning count)``.
     """
+    p_l, R_l, p_r, R_r, rel0_R, rel0_p = x.p_l, x.R_l, x.p_r, x.R_r, x.rel0_R, x.rel0_p
+    qpos, qvel, obj, goal_pos, goal_quat = x.qpos, x.qvel, x.obj, x.goal_pos, x.goal_quat
+    q_hist, jerk_coef, warnings, lo, hi, buf, meas = x.q_hist, x.jerk_coef, x.warnings, x.lo, x.hi, x.buf, x.meas
     # goal error: position, and the rotation vector of goal * conj(q_obj) (mju_quat2Vel's wrap)
     for i in range(3):
         meas[MEAS_DP + i] = goal_pos[i] - qpos[obj + i]

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from dualarm_env.control.modes import MODE_NAMES
 from dualarm_env.exceptions import InvalidInput
 
 __all__ = [
@@ -32,7 +33,7 @@ __all__ = [
     "ReadOnlyParam",
 ]
 
-ACTION_MODES = ("master", "object", "projected", "free")
+ACTION_MODES = MODE_NAMES  # the registered action modes' names (dualarm_env.control.modes)
 ACTION_INTEGRATORS = (None, "jerk")
 # residual bases and the action modes each supports (the scripted planners' modes)
 RESIDUAL_BASES = {"cartesian": ("object", "master"), "joint": ("master", "projected")}
@@ -54,7 +55,7 @@ def _p(default: Any, doc: str):
 class EnvParams:
     """Every argument of :class:`~dualarm_env.envs.carry.env.DualArmCarryEnv` except rendering and ``config``."""
 
-    action_mode: str = _p("master", 'one of "master", "object", "projected", "free"')
+    action_mode: str = _p("master", "one of " + ", ".join(f'"{m}"' for m in ACTION_MODES))
     task: str = _p("default", 'task preset name ("default", "hard")')
     frame_skip: int = _p(20, "physics steps (1 ms each) per control step")
     max_joint_speed: float = _p(1.0, "joint rate at action 1 [rad/s]")

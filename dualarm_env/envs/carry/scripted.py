@@ -29,6 +29,7 @@ import numpy as np
 
 from dualarm_env.common.transforms import quat_conj, quat_log, quat_mul, quat_to_mat
 from dualarm_env.control import projection as P
+from dualarm_env.control.modes import ACTION_MODES
 from dualarm_env.envs.carry.layout import OBS, OBS_ELAPSED
 from dualarm_env.exceptions import InvalidInput
 from dualarm_env.planning.trajectory import PoseInterpolator, quintic_time_scaling
@@ -137,7 +138,7 @@ class QuinticJointPolicy(_ScriptedPolicy):
 
     def plan(self, obs):
         T_goal = _pose(obs[OBS["goal_pos"]], obs[OBS["goal_quat"]])
-        arms = [K.LEFT_ARM] + ([K.RIGHT_ARM] if self.action_mode == "projected" else [])
+        arms = [K.LEFT_ARM, K.RIGHT_ARM][: ACTION_MODES[self.action_mode].size // 6]  # the arms the action drives
         q0 = np.concatenate([obs[OBS["q_" + a.name]] for a in arms])
         qf = np.concatenate([self._goal_q(a, obs[OBS["q_" + a.name]], T_goal) for a in arms])
         vmax = self.speed_fraction * self.max_joint_speed
@@ -213,7 +214,7 @@ class QuinticCartesianPolicy(_ScriptedPolicy):
 class RandomPolicy(_ScriptedPolicy):
     """Uniform random actions in the action box, seeded (a lower bound for the benchmark)."""
 
-    supported_modes = ("master", "object", "projected", "free")
+    supported_modes = tuple(ACTION_MODES)  # every registered mode
 
     def __init__(self, env, seed: int = 0):
         super().__init__(env)
