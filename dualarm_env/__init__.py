@@ -1,7 +1,8 @@
 """dualarm_env: the dual-arm robot of Zhuang et al. as a MuJoCo-backed Gymnasium environment.
 
-``import dualarm_env`` registers ``DualArmCarry-v0``; ``gymnasium.make("dualarm_env:DualArmCarry-v0")``
-works without the import.
+``import dualarm_env`` registers ``DualArmCarry-v0`` and the rest of the task suite
+(:data:`TASK_SUITE`: ``DualArmCarryHard-v0``, ``DualArmCarryHeavy-v0``, ``DualArmCarryMovingGoal-v0``,
+``DualArmCarryWaypoints-v0``); ``gymnasium.make("dualarm_env:DualArmCarry-v0")`` works without the import.
 
 Layers, each importing only the ones below it (a test checks): ``sweep`` > ``evaluation``,
 ``datasets`` > ``learning`` > ``views``, ``analysis`` > ``envs`` (``envs.carry``) > ``planning``,
@@ -14,6 +15,7 @@ from gymnasium.envs.registration import WrapperSpec, register, registry
 
 from dualarm_env import _aliases
 from dualarm_env._version import __version__
+from dualarm_env.envs.suite import TASK_SUITE, SuiteTask
 from dualarm_env.exceptions import ConfigError, DualArmError, IKNotConverged, InvalidInput, TrajectoryFileError
 from dualarm_env.robot import kinematics as kinematics
 
@@ -29,16 +31,21 @@ __all__ = [
     "TrajectoryFileError",
     "ConfigError",
     "__version__",
+    "TASK_SUITE",
+    "SuiteTask",
 ]
 
-if "DualArmCarry-v0" not in registry:
-    register(
-        id="DualArmCarry-v0",
-        entry_point="dualarm_env.envs.carry.env:DualArmCarryEnv",
-        max_episode_steps=250,
-        # not a wrapper: tells the env its TimeLimit's length (the elapsed-time observation's horizon)
-        additional_wrappers=(WrapperSpec("sync_horizon", "dualarm_env.envs.carry.env:sync_horizon", {}),),
-    )
+for _id, _t in TASK_SUITE.items():
+    if _id not in registry:
+        register(
+            id=_id,
+            entry_point=_t.entry_point,
+            max_episode_steps=_t.max_episode_steps,
+            kwargs={} if _t.config is None else {"config": _t.config},
+            # not a wrapper: tells the env its TimeLimit's length (the elapsed-time observation's horizon)
+            additional_wrappers=(WrapperSpec("sync_horizon", "dualarm_env.envs.carry.env:sync_horizon", {}),),
+        )
+del _id, _t
 
 
 def __getattr__(name):

@@ -18,12 +18,14 @@ from dualarm_env.exceptions import ConfigError, InvalidInput
 
 def test_shipped_presets_resolve_by_name_from_any_directory(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # nothing named configs/ here
-    assert C.available("env") == ["default", "free", "hard", "realistic"]
+    assert C.available("env") == ["default", "free", "hard", "heavy", "realistic"]
     assert C.resolve("hard", "env") == C.CONFIG_DIR / "env" / "hard.yaml"
     assert C.resolve("sac", "train") == C.CONFIG_DIR / "sac.yaml"
     env = DualArmCarryEnv(config="hard")
     assert env.params.task == "hard" and env.params.object_mass_range == (0.2, 0.8)
-    with pytest.raises(ConfigError, match=r"'hrad'.*shipped env configs: \['default', 'free', 'hard', 'realistic'\]"):
+    with pytest.raises(
+        ConfigError, match=r"'hrad'.*shipped env configs: \['default', 'free', 'hard', 'heavy', 'realistic'\]"
+    ):
         DualArmCarryEnv(config="hrad")
 
 

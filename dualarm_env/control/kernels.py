@@ -134,11 +134,8 @@ def rate_inputs(inp: P.ProjectionInputs) -> RateInputs:
     prm = projection_parameters(
         inp.max_joint_speed, inp.max_object_speed, inp.max_object_angular_speed, inp.closure_gain, inp.dt
     )
-    return RateInputs(
-        ACTION_MODES[inp.mode].kernel_id,
-        *(c(getattr(inp, name)) for name in RateInputs._fields[1:-1]),
-        prm,
-    )
+    arrays = {name: c(getattr(inp, name)) for name in RateInputs._fields[1:-1]}
+    return RateInputs(mode=ACTION_MODES[inp.mode].kernel_id, prm=prm, **arrays)
 
 
 def project(inp: P.ProjectionInputs) -> tuple[np.ndarray, float, float, float]:

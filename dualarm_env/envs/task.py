@@ -8,10 +8,14 @@ is the rest, in the manner of dm_control's ``Task``:
 
 * :meth:`Task.sample_poses` -- the start and goal distribution;
 * :meth:`Task.reset` -- per-episode state, before the first observation;
+* :meth:`Task.before_observe` -- after each step's physics, before its observation: a goal that
+  moves (``env.set_goal``);
 * :meth:`Task.reward` -- the reward terms, success, and what goes into ``info``;
 * :meth:`Task.terminated` -- when the episode ends;
 * :attr:`Task.obs_fields` and :meth:`Task.observe` -- observation entries of its own, appended
-  after the shared ones.
+  after the shared ones;
+* :meth:`Task.edit_scene` and :attr:`Task.collision_bodies` -- bodies of its own in the scene
+  (an obstacle), and which of them collide with the robot and the bar as a self-collision does.
 
 A task gets the env at construction and reads it through public names only (``env.params``,
 ``env.dt``, ``env.object_pose()``, ``env.goal_pose()``, ...). A new task is a subclass of
@@ -62,8 +66,17 @@ class Task:
     #: Observation entries of the task, appended after the env's (each ``ObsField``'s size >= 1).
     obs_fields: tuple[ObsField, ...] = ()
 
+    #: Names of bodies the task adds (:meth:`edit_scene`) whose contacts with the robot or the bar
+    #: count as collisions (``info["collision_count"]``, ``terminate_on_collision``).
+    collision_bodies: tuple[str, ...] = ()
+
     def __init__(self, env: Any):
         self.env = env
+
+    def edit_scene(self, spec: Any) -> None:
+        """Add the task's own bodies to the scene, a ``mujoco.MjSpec`` of the shared one, before it
+        is compiled (at construction). The env loads the shared scene file unchanged for a task
+        that does not override it."""
 
     def sample_poses(
         self, rng: np.random.Generator, T_start: np.ndarray | None, q_start: np.ndarray | None
@@ -73,6 +86,11 @@ class Task:
 
     def reset(self) -> None:
         """Per-episode state; called at the end of reset, before :meth:`observe`."""
+
+    def before_observe(self) -> None:
+        """After each step's physics, before the observation and reward (``env.elapsed_steps`` is
+        the new step count): where a goal moves, ``self.env.set_goal(pos, quat)``. The env calls it
+        only for a task that overrides it."""
 
     def reward(self, s: StepState) -> tuple[float, dict[str, Any], bool]:
         """``(reward, info entries, success)``; the info entries hold every ``reward_<term>``

@@ -315,6 +315,7 @@ class DualArmCarryEnv(MujocoEnv):
         if camera_name is None and camera_id is None:
             camera_name = "front"
         self.task_impl: Task = self.task_class(self)  # what the task defines (dualarm_env.envs.task)
+        self._task_moves_goal = type(self.task_impl).before_observe is not Task.before_observe
         self._n_act = MODES[self.params.action_mode].size
         residual, second = self.params.residual_base is not None, self._second_order(self.params)
         integ = self.params.action_integrator is not None
@@ -356,6 +357,16 @@ class DualArmCarryEnv(MujocoEnv):
             self._residual = ResidualBase(
                 self, p.residual_base, p.residual_scale, p.residual_duration_scale, self._n_act
             )
+
+    def _initialize_simulation(self):
+        if type(self.task_impl).edit_scene is Task.edit_scene:
+            return super()._initialize_simulation()
+        spec = mujoco.MjSpec.from_file(self.fullpath)  # the shared scene, and the task's own bodies
+        self.task_impl.edit_scene(spec)
+        model = spec.compile()
+        model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.width)
+        model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
+        return model, mujoco.MjData(model)
 
     @staticmethod
     def _second_order(p: EnvParams) -> bool:
@@ -482,6 +493,7 @@ class DualArmCarryEnv(MujocoEnv):
         # geoms whose contacts with each other are self-collisions: the robot's and the bar's
         # (not the floor, not the goal ghost); model.collision_exclusions() lists the pairs that
         # touch by design and never make contacts
+        robot = set(robot) | set(self.task_impl.collision_bodies)  # and the task's own (an obstacle)
         self._col_geom = np.array(
             [m.body(int(m.geom_bodyid[g])).name in robot or g == self._obj_geom for g in range(m.ngeom)]
         )
@@ -675,8 +687,27 @@ class DualArmCarryEnv(MujocoEnv):
         q = self.data.qpos[self._obj_qpos : self._obj_qpos + 7]
         return q[:3].copy(), q[3:].copy()
 
+    @property
+    def elapsed_steps(self) -> int:
+        """Control steps since the last reset."""
+        return self._elapsed
+
     def goal_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """Goal position [m] (3,) and quaternion (w, x, y, z) (4,) (copies)."""
         return self._goal_pos.copy(), self._goal_quat.copy()
+
+    def set_goal(self, pos, quat) -> None:
+        """Move the goal to ``pos`` [m] (3,), unit quaternion ``quat`` (w, x, y, z) (4,), world frame.
+
+        For a task whose goal changes during an episode (:meth:`~dualarm_env.envs.task.Task.before_observe`);
+        the next observation, goal errors and reward use it. Not checked for holdability.
+        """
+        self._goal_pos[:] = pos  # in place: the kernels' named inputs hold these buffers
+        self._goal_quat[:] = quat
+        self._obs_buf[OBS["goal_pos"]] = self._goal_pos
+        self._obs_buf[OBS["goal_quat"]] = self._goal_quat
+        self.data.mocap_pos[self._goal_mocap] = self._goal_pos
+        self.data.mocap_quat[self._goal_mocap] = self._goal_quat
 
     # ------------------------------------------------------------------ the step pipeline
     def _check_action(self, action) -> np.ndarray:
@@ -703,6 +734,8 @@ class DualArmCarryEnv(MujocoEnv):
         kernels.advance_reference(self._q_ref, qd, self._dt_ctrl, self._ff, self._ctrl_lo, self._ctrl_hi, self._ctrl)
         mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
         self._elapsed += 1
+        if self._task_moves_goal:
+            self.task_impl.before_observe()
         obs, finite, n_warn = self._observe(c, a)
         if self._task_sl is not None:
             self.task_impl.observe(obs[self._task_sl])
@@ -871,13 +904,7 @@ class DualArmCarryEnv(MujocoEnv):
         d.qpos[self._obj_qpos + 3 : self._obj_qpos + 7] = mat2quat(T_start[:3, :3])
         d.qvel[:] = 0
         d.ctrl[:12] = q_start
-        self._goal_pos[:] = T_goal[:3, 3]  # in place: the kernels' named inputs hold these buffers
-        self._goal_R = T_goal[:3, :3].copy()
-        self._goal_quat[:] = mat2quat(self._goal_R)
-        self._obs_buf[OBS["goal_pos"]] = self._goal_pos
-        self._obs_buf[OBS["goal_quat"]] = self._goal_quat
-        d.mocap_pos[self._goal_mocap] = self._goal_pos
-        d.mocap_quat[self._goal_mocap] = self._goal_quat
+        self.set_goal(T_goal[:3, 3], mat2quat(T_goal[:3, :3]))
         self._draw_imperfections(rng)
         # Let the arms settle under the payload (0.1 s, servos holding q_start) so an episode
         # does not start with the payload's sag transient.

@@ -4,7 +4,9 @@
 world-frame twist over ``max_object_speed`` / ``max_object_angular_speed``; the env's closed-chain
 projection turns it into both arms' joint rates). Each control step it runs **one** Ruckig update
 (Berscheid & Kröger, "Jerk-limited Real-time Trajectory Generation with Arbitrary Target
-States", RSS 2021) over 6 DOF, replanning from the current state:
+States", RSS 2021) over 6 DOF, replanning from the current state toward the goal the observation
+shows at that step (so it follows a goal that moves or steps through waypoints; the target's
+velocity is zero, a goal's own motion is not anticipated):
 
 * **State.** Position of each DOF is *measured*: the bar's position ``obs[OBS["object_pos"]]``
   [m] and its orientation as a rotation vector (below). Velocity and acceleration are the
@@ -167,13 +169,17 @@ class RuckigCarryPolicy:
         inp.current_position = self._state(obs, q_start)
         inp.current_velocity = [0.0] * 6
         inp.current_acceleration = [0.0] * 6
-        goal_r = quat_log(quat_mul(_unit(obs[OBS["goal_quat"]]), quat_conj(q_start)))
-        inp.target_position = np.concatenate([obs[OBS["goal_pos"]], goal_r]).tolist()
+        inp.target_position = self._target(obs, q_start)
         inp.target_velocity = [0.0] * 6
         inp.target_acceleration = [0.0] * 6
         inp.max_velocity, inp.max_acceleration, inp.max_jerk = self._vmax, self._amax, self._jmax
         inp.synchronization = rk.Synchronization.Phase
         return dict(otg=otg, inp=inp, out=out, q_start=q_start)
+
+    def _target(self, obs: np.ndarray, q_start: np.ndarray) -> list[float]:
+        """The observed goal as a 6-DOF position: its position [m], rotation vector from the start orientation [rad]."""
+        goal_r = quat_log(quat_mul(_unit(obs[OBS["goal_quat"]]), quat_conj(q_start)))
+        return np.concatenate([obs[OBS["goal_pos"]], goal_r]).tolist()
 
     def _state(self, obs: np.ndarray, q_start: np.ndarray) -> list[float]:
         """The measured 6-DOF position: bar position [m], rotation vector from the start orientation [rad]."""
@@ -184,6 +190,7 @@ class RuckigCarryPolicy:
         """One Ruckig update from the measured pose (own velocity/acceleration); the twist [m/s, rad/s] (6,)."""
         rk, inp, out = self._rk, plan["inp"], plan["out"]
         inp.current_position = self._state(obs, plan["q_start"])
+        inp.target_position = self._target(obs, plan["q_start"])  # the goal may move (online generation)
         if self.duration is not None:
             inp.minimum_duration = max(self.duration - t, 0.0)
         result = plan["otg"].update(inp, out)

@@ -20,7 +20,9 @@ the object's linear and angular speed (Cartesian policy), and at least ``min_dur
 ``duration_scale`` multiplies the speed-limited duration (the residual action parametrisation,
 :mod:`dualarm_env.envs.carry.residual`, runs a faster plan with 0.7). After
 the plan's end the policy holds its goal (zero feed-forward, the feedback settling the rest), so
-the bar comes to rest at the goal.
+the bar comes to rest at the goal. With ``replan_on_goal_change=True`` (the via-point policy
+:class:`ViaPointCartesianPolicy`) a policy plans again, from the measured state, whenever the
+observed goal changes: the tasks whose goal moves or steps through waypoints.
 """
 
 from __future__ import annotations
@@ -36,7 +38,10 @@ from dualarm_env.planning.trajectory import PoseInterpolator, quintic_time_scali
 from dualarm_env.robot import kinematics as K
 from dualarm_env.robot import model as M
 
-__all__ = ["OBS", "QuinticJointPolicy", "QuinticCartesianPolicy", "RandomPolicy"]
+__all__ = ["OBS", "QuinticJointPolicy", "QuinticCartesianPolicy", "ViaPointCartesianPolicy", "RandomPolicy"]
+
+
+_GOAL = np.r_[OBS["goal_pos"], OBS["goal_quat"]]  # the goal's entries of the observation
 
 
 class _ScriptedPolicy:
@@ -51,6 +56,7 @@ class _ScriptedPolicy:
         min_duration: float = 1.0,
         duration: float | None = None,
         duration_scale: float = 1.0,
+        replan_on_goal_change: bool = False,
     ):
         u = _single_env(env)
         if getattr(u, "action_mode", None) not in self.supported_modes:
@@ -66,8 +72,11 @@ class _ScriptedPolicy:
             raise InvalidInput(f"duration must be None or a finite number > 0 [s], got {duration!r}")
         if not (_finite(duration_scale) and 0 < duration_scale <= 4):
             raise InvalidInput(f"duration_scale must be a number in (0, 4], got {duration_scale!r}")
+        if not isinstance(replan_on_goal_change, (bool, np.bool_)):
+            raise InvalidInput(f"replan_on_goal_change must be True or False, got {replan_on_goal_change!r}")
         self.duration = None if duration is None else float(duration)
         self.duration_scale = float(duration_scale)
+        self.replan_on_goal_change = bool(replan_on_goal_change)
         self.action_mode = u.action_mode
         self.dt = float(u.dt)
         self.max_episode_steps = int(u.max_episode_steps)
@@ -105,8 +114,10 @@ class _ScriptedPolicy:
         for i, o in enumerate(obs):
             t = self._time(o)
             if self._plans[i] is None or starts[i] or o[OBS_ELAPSED] == 0:
-                self._plans[i] = (t, self.plan(o))
-            t0, plan = self._plans[i]
+                self._plans[i] = (t, self.plan(o), o[_GOAL].copy())
+            elif self.replan_on_goal_change and not np.array_equal(o[_GOAL], self._plans[i][2]):
+                self._plans[i] = (t, self.plan(o), o[_GOAL].copy())  # a new goal: a new plan from here
+            t0, plan, _ = self._plans[i]
             actions[i] = np.clip(self.act(o, plan, t - t0), -1.0, 1.0)
         return (actions[0] if single else actions), state
 
@@ -127,8 +138,9 @@ class QuinticJointPolicy(_ScriptedPolicy):
         joint_gain: float = 5.0,
         duration: float | None = None,
         duration_scale: float = 1.0,
+        replan_on_goal_change: bool = False,
     ):
-        super().__init__(env, speed_fraction, min_duration, duration, duration_scale)
+        super().__init__(env, speed_fraction, min_duration, duration, duration_scale, replan_on_goal_change)
         self.joint_gain = _gain("joint_gain", joint_gain)
         self._obj_T_hand = {s: M.object_T_hand(s) for s in ("left", "right")}
 
@@ -170,14 +182,19 @@ class QuinticCartesianPolicy(_ScriptedPolicy):
         pose_gain: float = 5.0,
         duration: float | None = None,
         duration_scale: float = 1.0,
+        replan_on_goal_change: bool = False,
     ):
-        super().__init__(env, speed_fraction, min_duration, duration, duration_scale)
+        super().__init__(env, speed_fraction, min_duration, duration, duration_scale, replan_on_goal_change)
         self.pose_gain = _gain("pose_gain", pose_gain)
         self._l_T_obj = np.linalg.inv(M.object_T_hand("left"))
 
     def plan(self, obs):
         p0, q0 = obs[OBS["object_pos"]].copy(), _unit(obs[OBS["object_quat"]])
         p1, q1 = obs[OBS["goal_pos"]].copy(), _unit(obs[OBS["goal_quat"]])
+        return self._segment(p0, q0, p1, q1)
+
+    def _segment(self, p0, q0, p1, q1) -> dict:
+        """The quintic from pose (p0, q0) to (p1, q1), timed by the speed rule: ``{"T": [s], "interp": ...}``."""
         interp = PoseInterpolator(p0, q0, p1, q1)
         dist = float(np.linalg.norm(p1 - p0))
         angle = float(np.linalg.norm(interp.omega_total))
@@ -198,8 +215,11 @@ class QuinticCartesianPolicy(_ScriptedPolicy):
         rot_err = quat_log(quat_mul(ref.quat, quat_conj(q)))  # world-frame rotation vector
         return np.concatenate([ref.lin_vel + self.pose_gain * (ref.pos - p), ref.ang_vel + self.pose_gain * rot_err])
 
+    def _twist(self, obs, plan, t) -> np.ndarray:
+        return self._object_twist(obs, plan, t)
+
     def act(self, obs, plan, t):
-        V = self._object_twist(obs, plan, t)
+        V = self._twist(obs, plan, t)
         if self.action_mode == "object":
             return np.concatenate([V[:3] / self.max_object_speed, V[3:] / self.max_object_angular_speed])
         # master mode: the master joint rates whose hand twist carries the object with V
@@ -209,6 +229,41 @@ class QuinticCartesianPolicy(_ScriptedPolicy):
         J_pinv, _ = P.damped_pinv(K.jacobian_world(K.LEFT_ARM, q_l))
         qd_l = J_pinv @ (P.twist_transfer(T_l[:3, 3] - p_obj) @ V)
         return qd_l / self.max_joint_speed
+
+
+class ViaPointCartesianPolicy(QuinticCartesianPolicy):
+    """Quintic Cartesian segments through via points, rest to rest at each: the Cartesian carry,
+    replanned from the measured pose whenever the observed goal changes (a waypoint reached, a
+    goal that moves), and through the via points of a task that names them (its
+    ``via_points(start, goal, task_obs)``: the obstacle task's detour over its post, computed
+    from the observation). Modes: ``object``, ``master``."""
+
+    def __init__(self, env, **kwargs):
+        kwargs.setdefault("replan_on_goal_change", True)
+        super().__init__(env, **kwargs)
+        task = getattr(_single_env(env), "task_impl", None)
+        self._via = getattr(task, "via_points", None)
+        n = sum(f.size for f in getattr(task, "obs_fields", ()))
+        self._task_obs = slice(self.observation_space.shape[0] - n, None)  # the task's entries, last
+
+    def plan(self, obs):
+        if self._via is None:
+            return super().plan(obs)
+        start = np.r_[obs[OBS["object_pos"]], _unit(obs[OBS["object_quat"]])]
+        goal = np.r_[obs[OBS["goal_pos"]], _unit(obs[OBS["goal_quat"]])]
+        chain = [start, *self._via(start, goal, np.asarray(obs[self._task_obs], float)), goal]
+        segments, t0 = [], 0.0
+        for a, b in zip(chain[:-1], chain[1:]):
+            seg = self._segment(a[:3], a[3:], b[:3], b[3:])
+            segments.append((t0, seg))
+            t0 += seg["T"]
+        return dict(T=t0, segments=segments)
+
+    def _twist(self, obs, plan, t):
+        if "segments" not in plan:
+            return super()._twist(obs, plan, t)
+        t0, seg = next((x for x in reversed(plan["segments"]) if x[0] <= t), plan["segments"][0])
+        return self._object_twist(obs, seg, t - t0)
 
 
 class RandomPolicy(_ScriptedPolicy):

@@ -41,6 +41,9 @@ class CarryTask(Task):
         self.rot_tol = math.radians(p.success_rot_tol_deg)
         self.rest_criterion = p.success_criterion == "rest"
         self.dwell = 0  # consecutive control steps in tolerance and at rest
+        #: whether the goal is where the episode ends (a task with a moving goal or several goals
+        #: clears it while the goal may still change; no dwell counts then)
+        self.goal_final = True
 
     def sample_poses(self, rng, T_start=None, q_start=None):
         poses, qs = self.table
@@ -59,11 +62,12 @@ class CarryTask(Task):
     def reward(self, s: StepState) -> tuple[float, dict[str, Any], bool]:
         p, env = self.env.params, self.env
         in_tol = in_tolerance(s.pos_error, s.rot_error, s.both_grasps, p.success_pos_tol, self.rot_tol)
-        if in_tol and at_rest(s.object_speed, s.object_angular_speed, p.rest_linear_speed, p.rest_angular_speed):
+        ready = in_tol and self.goal_final
+        if ready and at_rest(s.object_speed, s.object_angular_speed, p.rest_linear_speed, p.rest_angular_speed):
             self.dwell += 1
         else:
             self.dwell = 0
-        success = in_tol and (self.dwell >= env.dwell_steps or not self.rest_criterion)
+        success = ready and (self.dwell >= env.dwell_steps or not self.rest_criterion)
         # mean squared jerk of the 12 joints (third differences need 3 steps of history)
         jerk_term = -p.joint_jerk_weight * s.joint_jerk_sq / 12.0 if s.elapsed >= 3 else 0.0
         r_pos, r_rot, r_success = goal_terms(s.pos_error, s.rot_error, success, p)
