@@ -140,7 +140,7 @@ def test_the_private_check_sees_a_read():
 OVERSIZE = {
     "envs/carry/env.py": 1034,
     "learning/train.py": 974,
-    "evaluation/benchmark.py": 964,
+    "evaluation/benchmark.py": 961,
     "evaluation/seed_stats.py": 838,
     "analysis/paper.py": 741,
     "learning/loading.py": 700,

@@ -40,7 +40,9 @@ import numpy as np
 from dualarm_env.common.cli import run_command
 from dualarm_env.common.io import atomic_write_text, ensure_writable
 from dualarm_env.common.provenance import git_commit, versions
+from dualarm_env.envs.suite import TASK_SUITE
 from dualarm_env.evaluation import episodes as E
+from dualarm_env.evaluation.task_choice import add_task_argument, task_kwargs
 from dualarm_env.exceptions import DualArmError, OutputError
 
 __all__ = ["INFO_FIELDS", "Episode", "DemoError", "record", "write_minari", "main", "cli"]
@@ -170,7 +172,7 @@ def record(
 
 def _env_spec(spec: dict):
     """(gymnasium EnvSpec, observation space, action space, control period [s]) of the policy's env."""
-    env = E.make_env(spec["env_kwargs"], spec["time_limit"])
+    env = E.make_env(spec["env_kwargs"], spec["time_limit"], spec.get("env_id", E.ENV_ID))
     try:
         return env.spec, env.observation_space, env.action_space, float(env.unwrapped.dt)  # type: ignore[attr-defined]
     finally:
@@ -252,7 +254,7 @@ def _parser() -> argparse.ArgumentParser:
         default=2_000_000,
         help="episode i uses seed SEED_BASE + i (default: 2000000, apart from the benchmark's held-out 1000000+)",
     )
-    p.add_argument("--task", default="default", help="task preset of the env (default: default)")
+    add_task_argument(p)
     p.add_argument("--formats", default="minari,lerobot", help="comma-separated: minari, lerobot (default: both)")
     p.add_argument(
         "--dataset-id", default=None, help="Minari id, namespace/name-vN (default: dualarm/<task>-<policy>-v0)"
@@ -305,7 +307,7 @@ def _check_cameras(spec: dict, cameras: tuple[str, ...], size: int) -> None:
     from dualarm_env.exceptions import InvalidInput
     from dualarm_env.views.pixels import CameraRenderer
 
-    env = E.make_env(spec["env_kwargs"], spec["time_limit"])
+    env = E.make_env(spec["env_kwargs"], spec["time_limit"], spec.get("env_id", E.ENV_ID))
     try:
         CameraRenderer(env.unwrapped.model, cameras, size, size).close()  # type: ignore[attr-defined]
     except InvalidInput as exc:
@@ -316,7 +318,8 @@ def _check_cameras(spec: dict, cameras: tuple[str, ...], size: int) -> None:
 
 def _default_id(task: str, policy: str) -> str:
     slug = "".join(c if c.isalnum() else "_" for c in policy).strip("_") or "policy"
-    return f"dualarm/{task}-{slug}-v0"
+    task_slug = "".join(c if c.isalnum() else "_" for c in task)
+    return f"dualarm/{task_slug}-{slug}-v0"
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -327,14 +330,10 @@ def main(argv: list[str] | None = None) -> dict:
         ensure_writable(out)
     except OutputError as exc:
         raise DemoError(str(exc)) from exc
-    defaults = E.env_defaults()
-    base_kwargs = {
-        "task": opts.task,
-        "object_mass_range": tuple(defaults["object_mass_range"]),
-        "com_offset_range": float(defaults["com_offset_range"]),
-    }
+    task_opts = argparse.Namespace(action_mode=None, task=opts.task)
+    base_kwargs = task_kwargs(task_opts)
     try:
-        (spec,) = E.resolve_policies([opts.policy], argparse.Namespace(action_mode=None), base_kwargs)
+        (spec,) = E.resolve_policies([opts.policy], task_opts, base_kwargs)
     except E.BenchmarkError as exc:
         raise DemoError(str(exc)) from exc
     dataset_id = opts.dataset_id or _default_id(opts.task, spec["name"])
@@ -365,7 +364,8 @@ def main(argv: list[str] | None = None) -> dict:
         action_noise=opts.action_noise,
         versions=versions(),
         interrupted=interrupted,
-        description=f"{len(episodes)} episodes of {spec['name']} on DualArmCarry-v0 task {opts.task}",
+        description=f"{len(episodes)} episodes of {spec['name']} on {spec['env_id']}"
+        + ("" if opts.task in TASK_SUITE else f" task {opts.task}"),
     )
     written: dict[str, Path] = {}
     if "minari" in formats:

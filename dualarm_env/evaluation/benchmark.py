@@ -203,7 +203,6 @@ import numpy as np
 from dualarm_env.common.cli import run_command
 from dualarm_env.common.io import atomic_write_text, ensure_writable
 from dualarm_env.envs.carry.params import ACTION_MODES
-from dualarm_env.envs.carry.tasks import TASK_PRESETS
 from dualarm_env.evaluation.episodes import (
     ENV_ID,
     SCRIPTED,
@@ -233,6 +232,7 @@ from dualarm_env.evaluation.report import (
     wilson_interval,
     write_csv,
 )
+from dualarm_env.evaluation.task_choice import add_task_argument, bench_env_id, task_kwargs
 from dualarm_env.exceptions import OutputError
 from dualarm_env.learning import loading as learned
 
@@ -341,7 +341,7 @@ def _parser() -> argparse.ArgumentParser:
         choices=ACTION_MODES,
         help="action mode of the scripted policies (default: joint master, cartesian object, random master)",
     )
-    ap.add_argument("--task", default="default", choices=tuple(TASK_PRESETS), help="task preset (default: default)")
+    add_task_argument(ap)
     ap.add_argument("--mass", type=float, default=None, help="fixed payload mass [kg] for every episode")
     ap.add_argument(
         "--com-offset",
@@ -434,13 +434,15 @@ def results_header(opts, seeds, extra: str = "", payload: str | None = None, per
             f"{list(opts.com_offset) if opts.com_offset is not None else 'random'} m"
         )
     else:
-        d = env_defaults()
+        d = task_kwargs(opts)
         payload = (
             f"random payload (mass U{tuple(d['object_mass_range'])} kg, CoM offset U(+-{d['com_offset_range']})^3 m)"
         )
+    env_id = bench_env_id(opts)
+    task = "" if env_id != ENV_ID else f", task {opts.task!r}"
     return (
-        f"{ENV_ID} benchmark, {date}, commit {git_commit()}, machine: {machine()}; {len(seeds)} episodes per "
-        f"{per}, task {opts.task!r}, seeds {seeds[0]}..{seeds[-1]} (seed base {opts.seed_base}), "
+        f"{env_id} benchmark, {date}, commit {git_commit()}, machine: {machine()}; {len(seeds)} episodes per "
+        f"{per}{task}, seeds {seeds[0]}..{seeds[-1]} (seed base {opts.seed_base}), "
         f"{payload}{extra}."
     )
 
@@ -554,12 +556,7 @@ def main(argv: list[str] | None = None) -> dict:
     """
     t0 = time.time()
     opts = parse_args(sys.argv[1:] if argv is None else list(argv))
-    defaults = env_defaults()
-    base_kwargs = {
-        "task": opts.task,
-        "object_mass_range": tuple(defaults["object_mass_range"]),
-        "com_offset_range": float(defaults["com_offset_range"]),
-    }
+    base_kwargs = task_kwargs(opts)
     seeds = [opts.seed_base + i for i in range(opts.episodes)]
     notes: list[str] = []
     specs = resolve_policies(_policy_names(opts, notes), opts, base_kwargs)

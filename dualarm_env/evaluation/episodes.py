@@ -27,7 +27,13 @@ from dualarm_env.control.modes import ACTION_MODES
 from dualarm_env.envs.carry.layout import OBS
 from dualarm_env.envs.carry.params import PARAM_NAMES, EnvParams
 from dualarm_env.envs.carry.ruckig_carry import RuckigCarryPolicy
-from dualarm_env.envs.carry.scripted import QuinticCartesianPolicy, QuinticJointPolicy, RandomPolicy
+from dualarm_env.envs.carry.scripted import (
+    QuinticCartesianPolicy,
+    QuinticJointPolicy,
+    RandomPolicy,
+    ViaPointCartesianPolicy,
+)
+from dualarm_env.envs.suite import TASK_SUITE
 from dualarm_env.evaluation.metrics import (
     first_step_acceleration,
     jerk_ratio,
@@ -36,6 +42,7 @@ from dualarm_env.evaluation.metrics import (
     peak_joint_acceleration,
     rms_joint_jerk,
 )
+from dualarm_env.evaluation.task_choice import ENV_ID, bench_env_id
 from dualarm_env.exceptions import DualArmError, InvalidInput
 from dualarm_env.learning import loading as learned
 
@@ -53,7 +60,6 @@ __all__ = [
     "run_jobs",
 ]
 
-ENV_ID = "DualArmCarry-v0"
 MAX_CHUNK = 10  # episodes per worker task (progress granularity; env/policy are cached per worker)
 RENDER_ARGS = ("render_mode", "width", "height", "camera_name")
 
@@ -62,6 +68,8 @@ RENDER_ARGS = ("render_mode", "width", "height", "camera_name")
 SCRIPTED: dict[str, tuple[Any, str]] = {
     "joint": (QuinticJointPolicy, "master"),
     "cartesian": (QuinticCartesianPolicy, "object"),
+    # the Cartesian quintic replanned whenever the observed goal changes: segments through via points
+    "via": (ViaPointCartesianPolicy, "object"),
     "random": (RandomPolicy, "master"),
     # Ruckig's jerk-limited online trajectory of the bar's pose (needs the planners extra; not in the default run)
     "ruckig": (RuckigCarryPolicy, "object"),
@@ -75,13 +83,13 @@ class BenchmarkError(DualArmError, ValueError):
 # ---------------------------------------------------------------------------------------------
 # Envs, policies and one episode (these run in the worker processes)
 # ---------------------------------------------------------------------------------------------
-def make_env(env_kwargs: dict, time_limit: int) -> gym.Env:
-    """``gym.make(DualArmCarry-v0, max_episode_steps=time_limit, **env_kwargs)``.
+def make_env(env_kwargs: dict, time_limit: int, env_id: str = ENV_ID) -> gym.Env:
+    """``gym.make(env_id, max_episode_steps=time_limit, **env_kwargs)`` (a task of the suite).
 
     The horizon goes only to gym.make (the TimeLimit, which the env's elapsed-time observation
     follows); ``env_kwargs`` must not hold ``max_episode_steps``.
     """
-    return gym.make(ENV_ID, max_episode_steps=time_limit, disable_env_checker=True, **env_kwargs)
+    return gym.make(env_id, max_episode_steps=time_limit, disable_env_checker=True, **env_kwargs)
 
 
 _CACHE: dict[str, tuple[gym.Env, Any]] = {}  # per process: policy key -> (env, policy)
@@ -94,7 +102,8 @@ def build_policy(spec: dict):
     quintic planner with that fixed plan duration; a ``duration_scale`` builds
     ``cls(env, duration_scale=...)``: its default duration times that factor.
     """
-    env = make_env(spec["env_kwargs"], spec["time_limit"])
+    env_id = spec.get("env_id", ENV_ID)
+    env = make_env(spec["env_kwargs"], spec["time_limit"], env_id)
     if spec["kind"] == "learned":
         os.environ.setdefault("OMP_NUM_THREADS", "1")
         import torch
@@ -108,7 +117,7 @@ def build_policy(spec: dict):
     if spec.get("duration_scale") is not None:
         kw["duration_scale"] = float(spec["duration_scale"])
     if spec["plan_mode"] != spec["env_kwargs"]["action_mode"]:  # the ablation's joint plan in free mode
-        plan_env = make_env({**spec["env_kwargs"], "action_mode": spec["plan_mode"]}, spec["time_limit"])
+        plan_env = make_env({**spec["env_kwargs"], "action_mode": spec["plan_mode"]}, spec["time_limit"], env_id)
         policy = cls(plan_env, **kw)
         plan_env.close()
         return env, policy
@@ -171,7 +180,7 @@ def run_episode(env: gym.Env, policy, seed: int, options: dict | None = None, ke
     dt = float(env.unwrapped.dt)  # type: ignore[attr-defined]
     u = env.unwrapped
     obs_list, states = [obs], [_joint_state(u)]
-    actions, forces, collisions, depths = [], [], [], []
+    actions, forces, collisions, depths, grips = [], [], [], [], []
     info: dict[str, Any] = {}
     total, t_success, start = 0.0, None, True
     while True:
@@ -183,6 +192,7 @@ def run_episode(env: gym.Env, policy, seed: int, options: dict | None = None, ke
         states.append(_joint_state(u))
         actions.append(action)
         forces.append(abs(float(info["internal_force"])))
+        grips.append(max(info["grasp_force"]))
         collisions.append(int(info["collision_count"]))
         depths.append(float(info["collision_depth"]))
         total += float(reward)
@@ -207,6 +217,7 @@ def run_episode(env: gym.Env, policy, seed: int, options: dict | None = None, ke
         grasp_broken=bool(info["grasp_broken"]),
         peak_internal_force=max(forces),
         mean_internal_force=float(np.mean(forces)),
+        peak_grasp_force=float(max(grips)),
         **_smoothness(q, qd, p, np.asarray(actions), dt),
         path_length=path,
         path_ratio=path / straight if straight > 0 else None,
@@ -408,10 +419,12 @@ def _training_env_kwargs(name: str, cfg: dict, opts: argparse.Namespace) -> tupl
     return train_kwargs, cfg.get("max_episode_steps") or kw_horizon
 
 
-def _check_spaces(name: str, zip_path: Path, loaded: learned.LoadedPolicy, env_kwargs: dict, time_limit: int) -> int:
+def _check_spaces(
+    name: str, zip_path: Path, loaded: learned.LoadedPolicy, env_kwargs: dict, time_limit: int, env_id: str
+) -> int:
     """Build the policy's env once: its spaces must match the model's; returns the action size."""
     try:
-        env = make_env(env_kwargs, time_limit)
+        env = make_env(env_kwargs, time_limit, env_id)
     except (InvalidInput, TypeError, ValueError) as exc:
         raise BenchmarkError(f"policy {name!r}: cannot build its env with {env_kwargs}: {exc}") from exc
     try:
@@ -423,7 +436,7 @@ def _check_spaces(name: str, zip_path: Path, loaded: learned.LoadedPolicy, env_k
             if getattr(ms, "shape", None) != es.shape:
                 raise BenchmarkError(
                     f"policy {name!r} ({zip_path}): the model's {what} space has shape {getattr(ms, 'shape', ms)}, "
-                    f"but {ENV_ID} with action_mode={env_kwargs['action_mode']!r} has {what} shape {es.shape}"
+                    f"but {env_id} with action_mode={env_kwargs['action_mode']!r} has {what} shape {es.shape}"
                 )
         if loaded.obs_rms is not None:
             rms: Any = loaded.obs_rms.obs_rms
@@ -451,8 +464,12 @@ def _learned_spec(name: str, path: Path, opts: argparse.Namespace, base_kwargs: 
     except DualArmError as exc:
         raise BenchmarkError(f"policy {name!r}: {exc}") from exc
     cfg = loaded.config or {}
-    if cfg.get("env_id", ENV_ID) != ENV_ID:
-        raise BenchmarkError(f"policy {name!r} was trained on {cfg['env_id']!r}, not {ENV_ID}")
+    env_id = bench_env_id(opts)
+    trained_on = cfg.get("env_id", ENV_ID)
+    if trained_on not in TASK_SUITE:
+        raise BenchmarkError(
+            f"policy {name!r} was trained on {trained_on!r}, not a task of the suite ({', '.join(TASK_SUITE)})"
+        )
     train_kwargs, horizon = _training_env_kwargs(name, cfg, opts)
     defaults = env_defaults()
     train_ranges = {
@@ -461,10 +478,13 @@ def _learned_spec(name: str, path: Path, opts: argparse.Namespace, base_kwargs: 
     }
     env_kwargs = {**train_kwargs, **base_kwargs}  # the benchmark's task and payload distribution win
     env_kwargs.setdefault("action_mode", defaults["action_mode"])
+    if trained_on != env_id:  # another task of the suite: its own horizon (the spaces must match)
+        horizon = TASK_SUITE[env_id].max_episode_steps
     time_limit = int(horizon or defaults["max_episode_steps"])
-    n_act = _check_spaces(name, zip_path, loaded, env_kwargs, time_limit)
+    n_act = _check_spaces(name, zip_path, loaded, env_kwargs, time_limit, env_id)
     return {
         "name": name,
+        "env_id": env_id,
         "kind": "learned",
         "model": str(zip_path),
         "env_kwargs": env_kwargs,
@@ -479,7 +499,7 @@ def _learned_spec(name: str, path: Path, opts: argparse.Namespace, base_kwargs: 
 #: default duration scaled, ``cartesian@x0.8`` (the base of the residual policies); ``ruckig@x0.8`` time-scales
 #: Ruckig's limits, ``ruckig@1.5s`` sets its minimum duration.
 _NUMBER = r"(\d+(?:\.\d*)?|\.\d+)"
-_TIMED = re.compile(rf"(joint|cartesian|ruckig)@(?:{_NUMBER}s|x{_NUMBER})")
+_TIMED = re.compile(rf"(joint|cartesian|via|ruckig)@(?:{_NUMBER}s|x{_NUMBER})")
 
 
 def _scripted_spec(
@@ -495,13 +515,15 @@ def _scripted_spec(
         )
     if duration is not None and not (math.isfinite(duration) and duration > 0):
         raise BenchmarkError(f"policy {name!r}: the plan duration must be a finite number > 0 [s]")
+    env_id = bench_env_id(opts)
     return dict(
         name=name,
+        env_id=env_id,
         kind="scripted",
         scripted=base,
         duration=duration,
         env_kwargs={**base_kwargs, "action_mode": mode},
-        time_limit=int(defaults["max_episode_steps"]),
+        time_limit=int(TASK_SUITE[env_id].max_episode_steps),
         plan_mode=mode,
         train_ranges=dict(
             object_mass_range=tuple(defaults["object_mass_range"]),
