@@ -197,3 +197,39 @@ def test_ctrl_c_writes_the_finished_episodes(tmp_path, monkeypatch):
     dataset = load(out, monkeypatch)
     assert 1 <= dataset.total_episodes < 400
     assert read_lerobot(out / "lerobot")["info"]["total_episodes"] == dataset.total_episodes
+
+
+@pytest.mark.parametrize("task", ["DualArmCarryWaypoints-v0", "DualArmCarryObstacle-v0"])
+def test_a_task_of_the_suite_records_and_replays_bitwise(task, tmp_path, monkeypatch):
+    result = demos.main(
+        [
+            "--policy",
+            "via",
+            "--task",
+            task,
+            "--episodes",
+            "1",
+            "--seed-base",
+            "3",
+            "--out",
+            str(tmp_path),
+            "--no-progress",
+        ]
+    )
+    dataset_id = f"dualarm/{task.replace('-', '_')}-via-v0"
+    dataset = load(tmp_path, monkeypatch, dataset_id)
+    env = dataset.recover_environment()
+    try:
+        assert env.spec.id == task and env.spec.max_episode_steps == 500
+        (stored,) = list(dataset.iterate_episodes())
+        (mine,) = result["episodes"]
+        obs, _ = env.reset(seed=mine.seed)
+        replayed = [obs]
+        for action in stored.actions:
+            obs, *_ = env.step(action)
+            replayed.append(obs)
+        assert np.array_equal(np.asarray(replayed), stored.observations)
+        assert stored.observations.shape[1] == env.observation_space.shape[0]  # the task's own entries too
+        assert bool(stored.infos["is_success"][-1])
+    finally:
+        env.close()

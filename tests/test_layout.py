@@ -138,7 +138,7 @@ def test_the_private_check_sees_a_read():
 #: The files still over the size the house allows (600 lines), at their size now: a ceiling each
 #: may only shrink to, until it is split; every other file stays at or under 600.
 OVERSIZE = {
-    "envs/carry/env.py": 1034,
+    "envs/carry/env.py": 1028,
     "learning/train.py": 974,
     "evaluation/benchmark.py": 961,
     "evaluation/seed_stats.py": 838,

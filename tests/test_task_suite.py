@@ -64,6 +64,14 @@ def test_each_id_is_registered_with_its_entry_point_preset_and_horizon(env_id):
         assert env.unwrapped.max_episode_steps == t.max_episode_steps
     finally:
         env.close()
+    # and an env built without the TimeLimit's marker (Minari's recover_environment) has it from its task
+    module, name = t.entry_point.split(":")
+    cls = getattr(__import__(module, fromlist=[name]), name)
+    bare = cls(**spec.kwargs)
+    try:
+        assert bare.max_episode_steps == t.max_episode_steps
+    finally:
+        bare.close()
 
 
 @pytest.mark.parametrize("env_id", ("DualArmCarry-v0", *SUITE))

@@ -63,6 +63,11 @@ class StepState(NamedTuple):
 class Task:
     """Base class of a dual-arm task (see the module docstring). Subclasses override what differs."""
 
+    #: Control steps of the task's registered TimeLimit: the elapsed-time observation's horizon
+    #: of an env that no TimeLimit told its length (a raw env, or one rebuilt from a spec without
+    #: the ``sync_horizon`` marker, as Minari's ``recover_environment`` does).
+    horizon: int = 250
+
     #: Observation entries of the task, appended after the env's (each ``ObsField``'s size >= 1).
     obs_fields: tuple[ObsField, ...] = ()
 

@@ -69,16 +69,15 @@ import numpy as np
 from dualarm_env.common.cli import run_command
 from dualarm_env.common.io import atomic_write_bytes, ensure_writable
 from dualarm_env.envs.carry.params import ACTION_MODES
-from dualarm_env.envs.carry.tasks import TASK_PRESETS
 from dualarm_env.evaluation.episodes import (
     SCRIPTED,
     BenchmarkError,
     build_policy,
-    env_defaults,
     payload_options,
     run_episode,
 )
 from dualarm_env.evaluation.episodes import resolve_policies as _resolve_policies
+from dualarm_env.evaluation.task_choice import add_task_argument, task_kwargs
 from dualarm_env.exceptions import DualArmError, InvalidInput
 from dualarm_env.learning import loading as learned
 
@@ -160,14 +159,10 @@ class PolicyEnv:
 
 def _resolve(names: list[str], flag: str, task: str, action_mode: str | None) -> list[dict]:
     """The benchmark's specs for ``names`` (its task and payload distribution); VideoError if bad."""
-    defaults = env_defaults()
-    base_kwargs = {  # as dualarm_env.evaluation.benchmark.main sets them for every policy
-        "task": task,
-        "object_mass_range": tuple(defaults["object_mass_range"]),
-        "com_offset_range": float(defaults["com_offset_range"]),
-    }
+    opts = argparse.Namespace(action_mode=action_mode, task=task)
+    base_kwargs = task_kwargs(opts)  # as dualarm_env.evaluation.benchmark.main sets them for every policy
     try:
-        return _resolve_policies(names, argparse.Namespace(action_mode=action_mode), base_kwargs)
+        return _resolve_policies(names, opts, base_kwargs)
     except BenchmarkError as exc:
         raise VideoError(str(exc).replace("--policies", flag)) from exc
 
@@ -226,7 +221,9 @@ class Episode:
     def outcome(self) -> str:
         if self.record["success"]:
             return "success"
-        return "grasp broken" if self.record["grasp_broken"] else "time limit"
+        if self.record["grasp_broken"]:
+            return "grasp broken"
+        return "collision" if self.record["collided"] else "time limit"
 
 
 class _FrameRecorder(gym.Wrapper):
@@ -377,7 +374,7 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--width", type=int, default=480, help="frame width per policy [px] (default: 480)")
     ap.add_argument("--height", type=int, default=480, help="frame height [px] (default: 480)")
     ap.add_argument("--fps", type=float, default=None, help="frames per second (default: the env's render_fps, 50)")
-    ap.add_argument("--task", default="default", choices=tuple(TASK_PRESETS), help="task preset (default: default)")
+    add_task_argument(ap)
     ap.add_argument(
         "--action-mode", default=None, choices=ACTION_MODES, help="action mode of scripted policies (as the benchmark)"
     )

@@ -61,8 +61,6 @@ from dualarm_env.robot import model as M
 
 __all__ = ["DualArmCarryEnv", "ACTION_MODES", "TASK_PRESETS", "sync_horizon"]
 
-_DEFAULT_HORIZON = 250  # steps (5 s): the registered TimeLimit and a raw env's horizon
-
 _SETTLE_STEPS = 100  # physics steps (0.1 s) the arms settle under the payload at reset
 
 
@@ -345,8 +343,8 @@ class DualArmCarryEnv(MujocoEnv):
         self._human_ready = False
         self.metadata = {**type(self).metadata, "render_fps": int(np.round(1.0 / self.dt))}
         self.action_space = spaces.Box(-1.0, 1.0, shape=(self._n_act,), dtype=np.float32)
-        default_horizon = _DEFAULT_HORIZON if self.params.max_episode_steps is None else self.params.max_episode_steps
-        self._horizon = default_horizon
+        steps = self.params.max_episode_steps
+        self._horizon = self.task_impl.horizon if steps is None else steps  # sync_horizon sets the TimeLimit's
         self._setup_indices()
         p = self.params
         self._integrator: JerkIntegrator | None = None  # the action is the command's jerk

@@ -186,6 +186,8 @@ def obstacle_table() -> dict[str, np.ndarray]:
 class ObstacleTask(CarryTask):
     """Carry the bar to the goal past a post on the straight path (see the module docstring)."""
 
+    horizon = HORIZON
+
     obs_fields = (ObsField("obstacle_top", 3, "m", -5.0, 5.0, "centre of the post's top face"),)
     collision_bodies = ("obstacle",)
 

@@ -36,6 +36,8 @@ HORIZON = 500  # control steps, the registered TimeLimit
 class WaypointsTask(CarryTask):
     """Carry the bar through three goal poses, at rest at each (see the module docstring)."""
 
+    horizon = HORIZON
+
     obs_fields = (
         ObsField("next_waypoint_pos", 3, "m", -5.0, 5.0, "the waypoint after the current goal"),
         ObsField("next_waypoint_quat", 4, "", -1.0, 1.0, "its orientation (w, x, y, z)"),
