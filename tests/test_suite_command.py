@@ -103,5 +103,5 @@ def test_a_learned_policy_that_does_not_fit_a_task_is_left_out_and_said_so(tmp_p
         ("DualArmCarryObstacle-v0", "via"),
     ]
     assert len(r["skipped"]) == 1 and r["skipped"][0].startswith("sac_master_lowpass on DualArmCarryObstacle-v0:")
-    assert "observation space has shape" in r["skipped"][0]
+    assert "the model's observation space has shape (58,)" in r["skipped"][0] and "/" not in r["skipped"][0]
     assert "Not run: sac_master_lowpass on DualArmCarryObstacle-v0" in (tmp_path / "suite.md").read_text()

@@ -5,7 +5,8 @@ For each task (``--tasks``, default every id of :data:`dualarm_env.envs.suite.TA
 ``<out>/<id>/`` (summary.md/csv, episodes.csv: a task's folder is complete once its line is
 printed, so Ctrl-C keeps the tasks already done), then writes ``<out>/suite.md`` and
 ``suite.csv``: per task and policy the successes with their 95% Wilson interval, the median time
-to rest [s] and jerk ratio over the successful episodes (the benchmark's definitions), grasp
+to rest [s] over the successful episodes and jerk ratio over every episode where it is defined
+(the benchmark's definitions), grasp
 breaks, collisions, and the largest peak grasp force over the task's grip force limit. A learned
 policy whose spaces do not fit a task (the tasks with observation entries of their own) is left
 out of that task and listed under the table.
@@ -114,7 +115,8 @@ def _fitting(task: str, names: list[str], skipped: list[str]) -> list[str]:
         except BenchmarkError as exc:
             if "space has shape" not in str(exc) and "statistics have shape" not in str(exc):
                 raise
-            skipped.append(f"{name} on {task}: {exc}")
+            why = str(exc)
+            skipped.append(f"{name} on {task}: {why[why.find('the model') :] if 'the model' in why else why}")
             continue
         kept.append(name)
     return kept
@@ -172,9 +174,10 @@ def suite_markdown(rows: list[dict], header: str) -> str:
         )
     lines += [
         "",
-        "Time to rest and jerk ratio: over the successful episodes. The jerk ratio's bound is the direct move "
-        "from the start to where the episode ends, so on the moving-goal and waypoint tasks the best ratio is "
-        "above 1; compare ratios within a task. Each task's full benchmark tables are in its folder.",
+        "Time to rest: over the successful episodes; jerk ratio: over every episode where it is defined (the "
+        "benchmark's definitions). The jerk ratio's bound is the direct move from the start to where the episode "
+        "ends, so on the moving-goal, waypoint and obstacle tasks the best ratio is above 1; compare ratios within "
+        "a task. Each task's full benchmark tables are in its folder.",
         "",
     ]
     return "\n".join(lines)
