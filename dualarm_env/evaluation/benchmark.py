@@ -327,9 +327,9 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "--policies",
         default=None,
-        help="comma-separated: joint, cartesian, random, shipped learned policies ("
+        help="comma-separated: joint, cartesian, via, ruckig, random, shipped learned policies ("
         + (", ".join(learned.shipped_policies()) or "none installed")
-        + "), or paths to SB3 model zips / run folders (default: all scripted + shipped)",
+        + "), or paths to SB3 model zips / run folders (default: joint, cartesian, the shipped ones, random)",
     )
     ap.add_argument("--episodes", type=int, default=100, help="episodes per policy (default: 100)")
     ap.add_argument(

@@ -56,6 +56,7 @@ In-process use: :func:`open_policy` (a policy and its rendering env), :func:`rec
 from __future__ import annotations
 
 import argparse
+import gc
 import math
 import sys
 import time
@@ -155,6 +156,10 @@ class PolicyEnv:
 
     def close(self) -> None:
         self.env.close()
+        # Free the closed renderer's GL context now: left to the garbage collector, its deletes
+        # can land in the next env's context while that one renders, which then renders black
+        # (seen with envs opened one after another in one process).
+        gc.collect()
 
 
 def _resolve(names: list[str], flag: str, task: str, action_mode: str | None) -> list[dict]:
