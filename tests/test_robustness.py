@@ -126,7 +126,9 @@ def test_learned_policy_keeps_its_training_env_kwargs(tmp_path, monkeypatch):
     assert own, f"{name} has no env_kwargs of its own to check"
     built: list[dict] = []
     make_env = benchmark_episodes.make_env
-    monkeypatch.setattr(benchmark_episodes, "make_env", lambda kw, limit: built.append(dict(kw)) or make_env(kw, limit))
+    monkeypatch.setattr(
+        benchmark_episodes, "make_env", lambda kw, limit, *task: built.append(dict(kw)) or make_env(kw, limit, *task)
+    )
     result = R.main(
         ["--policies", name, "--episodes", "1", "--workers", "1", "--conditions", "nominal,action_latency"]
         + ["--out", str(tmp_path)]

@@ -47,6 +47,10 @@ def test_a_task_of_the_suite_runs_its_own_env_preset_and_horizon(task, env_id, h
 
 
 def test_benchmark_on_a_suite_task_names_it_in_the_header(tmp_path):
+    # first the default task with the same policy names in this process: its envs must not be reused
+    benchmark.main(
+        ["--policies", "cartesian,via", "--episodes", "1", "--workers", "1", "--no-plots", "--out", str(tmp_path / "d")]
+    )
     r = benchmark.main(
         ["--task", "DualArmCarryMovingGoal-v0", "--policies", "cartesian,via", "--episodes", "2"]
         + ["--workers", "1", "--no-plots", "--out", str(tmp_path)]

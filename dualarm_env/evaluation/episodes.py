@@ -245,9 +245,22 @@ def run_episode(env: gym.Env, policy, seed: int, options: dict | None = None, ke
 
 def _run_chunk(spec: dict, seeds: list[int], trace_seed: int | None) -> tuple[list[dict], dict | None]:
     """Worker task: one policy spec, a chunk of seeds. Returns (records, trace of trace_seed or None)."""
-    if spec["key"] not in _CACHE:
-        _CACHE[spec["key"]] = build_policy(spec)
-    env, policy = _CACHE[spec["key"]]
+    # everything build_policy reads: one process may run several tasks (dualarm-suite, --workers 1)
+    built = (
+        "env_id",
+        "env_kwargs",
+        "time_limit",
+        "kind",
+        "model",
+        "scripted",
+        "duration",
+        "duration_scale",
+        "plan_mode",
+    )
+    key = repr((spec["key"], *(spec.get(k) for k in built)))
+    if key not in _CACHE:
+        _CACHE[key] = build_policy(spec)
+    env, policy = _CACHE[key]
     records, trace = [], None
     for seed in seeds:
         opts = payload_options(spec.get("payload"), seed, spec["env_kwargs"])
