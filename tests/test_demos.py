@@ -33,6 +33,16 @@ def load(out, monkeypatch, dataset_id=DATASET):
     return minari.load_dataset(dataset_id)
 
 
+def replay(env, seed, actions) -> np.ndarray:
+    """The observations of ``actions`` played from ``reset(seed=seed)``, reset's included."""
+    obs, _ = env.reset(seed=seed)
+    replayed = [obs]
+    for action in actions:
+        obs, *_ = env.step(action)
+        replayed.append(obs)
+    return np.asarray(replayed)
+
+
 def test_minari_round_trip_replays_bitwise(recorded, monkeypatch):
     out, result = recorded
     dataset = load(out, monkeypatch)
@@ -44,12 +54,7 @@ def test_minari_round_trip_replays_bitwise(recorded, monkeypatch):
     for stored, mine in zip(dataset.iterate_episodes(), result["episodes"]):
         seed = dataset.storage.get_episode_metadata([stored.id])
         assert next(iter(seed))["seed"] == mine.seed
-        obs, _ = env.reset(seed=mine.seed)
-        replayed = [obs]
-        for action in stored.actions:
-            obs, *_ = env.step(action)
-            replayed.append(obs)
-        assert np.array_equal(np.asarray(replayed), stored.observations)
+        assert np.array_equal(replay(env, mine.seed, stored.actions), stored.observations)
         assert np.array_equal(stored.observations, mine.obs) and np.array_equal(stored.actions, mine.actions)
         assert stored.terminations[-1] and bool(stored.infos["is_success"][-1])
         assert stored.infos["grasp_force"].shape == (len(stored.actions) + 1, 2)
@@ -223,12 +228,7 @@ def test_a_task_of_the_suite_records_and_replays_bitwise(task, tmp_path, monkeyp
         assert env.spec.id == task and env.spec.max_episode_steps == 500
         (stored,) = list(dataset.iterate_episodes())
         (mine,) = result["episodes"]
-        obs, _ = env.reset(seed=mine.seed)
-        replayed = [obs]
-        for action in stored.actions:
-            obs, *_ = env.step(action)
-            replayed.append(obs)
-        assert np.array_equal(np.asarray(replayed), stored.observations)
+        assert np.array_equal(replay(env, mine.seed, stored.actions), stored.observations)
         assert stored.observations.shape[1] == env.observation_space.shape[0]  # the task's own entries too
         assert bool(stored.infos["is_success"][-1])
     finally:

@@ -580,7 +580,7 @@ def resolve_policies(names: list[str], opts: argparse.Namespace, base_kwargs: di
             valid = list(SCRIPTED) + list(shipped)
             raise BenchmarkError(
                 f"unknown policy {name!r}: valid names are {', '.join(valid)}, "
-                "a planner with a fixed duration (joint@<T>s, cartesian@<T>s, ruckig@<T>s, e.g. cartesian@1.5s) or "
+                "a planner with a fixed duration (joint@<T>s, cartesian@<T>s, via@<T>s, ruckig@<T>s, e.g. cartesian@1.5s) or "
                 "a scaled one (joint@x<k>, cartesian@x<k>, ruckig@x<k>, e.g. cartesian@x0.8), "
                 "or a path to an SB3 model .zip / run folder (dualarm-train or rl-baselines3-zoo)"
             )

@@ -241,7 +241,11 @@ def _box():
 
 
 if __name__ == "__main__":
-    table = build_table()
-    TABLE_PATH.parent.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(TABLE_PATH, **table)  # type: ignore[arg-type]
+    import io
+
+    from dualarm_env.common.io import atomic_write_bytes
+
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **build_table())  # type: ignore[arg-type]
+    atomic_write_bytes(TABLE_PATH, buf.getvalue())  # a stopped build leaves the shipped table whole
     print(f"wrote {TABLE_PATH}")
