@@ -2,7 +2,7 @@
 
 ``import dualarm_env`` registers ``DualArmCarry-v0`` and the rest of the task suite
 (:data:`TASK_SUITE`: ``DualArmCarryHard-v0``, ``DualArmCarryHeavy-v0``, ``DualArmCarryMovingGoal-v0``,
-``DualArmCarryWaypoints-v0``); ``gymnasium.make("dualarm_env:DualArmCarry-v0")`` works without the import.
+``DualArmCarryWaypoints-v0``, ``DualArmCarryObstacle-v0``, ``DualArmCarryDisturbance-v0``); ``gymnasium.make("dualarm_env:DualArmCarry-v0")`` works without the import.
 
 Layers, each importing only the ones below it (a test checks): ``sweep`` > ``evaluation``,
 ``datasets`` > ``learning`` > ``views``, ``analysis`` > ``envs`` (``envs.carry``) > ``planning``,

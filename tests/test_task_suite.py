@@ -1,7 +1,7 @@
 """The task suite: ``DualArmCarryHard-v0`` and ``DualArmCarryHeavy-v0`` are ``DualArmCarry-v0`` made
 with an env preset (``configs/env/hard.yaml``, ``heavy.yaml``), ``DualArmCarryMovingGoal-v0`` and
-``DualArmCarryWaypoints-v0`` and ``DualArmCarryObstacle-v0`` are tasks of their own (``envs/moving_goal``,
-``envs/waypoints``, ``envs/obstacle``;
+``DualArmCarryWaypoints-v0``, ``DualArmCarryObstacle-v0`` and ``DualArmCarryDisturbance-v0`` are tasks of their own (``envs/moving_goal``,
+``envs/waypoints``, ``envs/obstacle``, ``envs/disturbance``;
 docs/details.md, "Task suite"), and ``DualArmCarry-v0`` stays what it was."""
 
 from __future__ import annotations
@@ -21,7 +21,13 @@ from dualarm_env.envs.carry.scripted import QuinticCartesianPolicy  # dualarm_en
 from dualarm_env.envs.carry.tasks import TASK_PRESETS
 
 PRESETS = ("DualArmCarryHard-v0", "DualArmCarryHeavy-v0")
-SUITE = (*PRESETS, "DualArmCarryMovingGoal-v0", "DualArmCarryWaypoints-v0", "DualArmCarryObstacle-v0")
+SUITE = (
+    *PRESETS,
+    "DualArmCarryMovingGoal-v0",
+    "DualArmCarryWaypoints-v0",
+    "DualArmCarryObstacle-v0",
+    "DualArmCarryDisturbance-v0",
+)
 
 #: What the presets' header comments and docs/details.md say each id changes from the defaults.
 DOCUMENTED = {
@@ -30,6 +36,7 @@ DOCUMENTED = {
     "DualArmCarryMovingGoal-v0": {},
     "DualArmCarryWaypoints-v0": {},
     "DualArmCarryObstacle-v0": {},
+    "DualArmCarryDisturbance-v0": {},
     "DualArmCarryHeavy-v0": dict(
         object_mass_range=(0.9, 1.0),
         com_offset_range=0.01,

@@ -30,4 +30,5 @@ TASK_SUITE = {
     "DualArmCarryMovingGoal-v0": SuiteTask("dualarm_env.envs.moving_goal:DualArmCarryMovingGoalEnv", None, 250),
     "DualArmCarryWaypoints-v0": SuiteTask("dualarm_env.envs.waypoints:DualArmCarryWaypointsEnv", None, 500),
     "DualArmCarryObstacle-v0": SuiteTask("dualarm_env.envs.obstacle:DualArmCarryObstacleEnv", None, 500),
+    "DualArmCarryDisturbance-v0": SuiteTask("dualarm_env.envs.disturbance:DualArmCarryDisturbanceEnv", None, 250),
 }
