@@ -143,7 +143,7 @@ OVERSIZE = {
     "evaluation/benchmark.py": 961,
     "evaluation/seed_stats.py": 838,
     "analysis/paper.py": 741,
-    "learning/loading.py": 700,
+    "learning/loading.py": 699,
     "learning/config.py": 689,
 }
 

@@ -9,6 +9,12 @@ policy. The policy is the actor of an SB3 TD3 model (an MLP with a tanh output, 
 (floored at 1e-3 of the unit, clipped to +-10), stored as the run's VecNormalize statistics.
 The env it runs in is the dataset's (``recover_environment``): the same action mode and task.
 
+``--chunk H`` makes it an action-chunking policy (ACT, Zhao et al. 2023): the actor outputs the
+next H actions (the targets of a step past its episode's end are masked out of the loss), and
+:func:`~dualarm_env.learning.loading.load_policy` executes the temporal ensemble of the chunks
+(:mod:`dualarm_env.learning.chunking`), so it needs ``episode_start`` at each episode's first
+step, as SB3's ``evaluate_policy`` and the benchmark pass it.
+
 At run time the policy passes through no planner; the planner is in the data only, so in
 result tables it belongs to the "from demonstrations" category.
 """
@@ -26,8 +32,9 @@ import numpy as np
 from dualarm_env.common.cli import run_command
 from dualarm_env.common.io import atomic_write_text, ensure_writable
 from dualarm_env.exceptions import DualArmError
+from dualarm_env.learning.chunking import check_chunking, chunk_targets
 
-__all__ = ["ImitationError", "load_demos", "train_bc", "main", "cli"]
+__all__ = ["ImitationError", "load_demos", "load_demo_episodes", "train_bc", "main", "cli"]
 
 STD_FLOOR = 1e-3
 
@@ -38,6 +45,12 @@ class ImitationError(DualArmError, ValueError):
 
 def load_demos(dataset_dir: Path) -> tuple[Any, np.ndarray, np.ndarray]:
     """(Minari dataset, observations (N, n), actions (N, m)) of a dataset folder written by dualarm-demos."""
+    dataset, obs, act = load_demo_episodes(dataset_dir)
+    return dataset, np.concatenate(obs), np.concatenate(act)
+
+
+def load_demo_episodes(dataset_dir: Path) -> tuple[Any, list[np.ndarray], list[np.ndarray]]:
+    """(Minari dataset, per-episode observations (T_i, n), per-episode actions (T_i, m)), float32."""
     import os
 
     import minari
@@ -64,15 +77,25 @@ def load_demos(dataset_dir: Path) -> tuple[Any, np.ndarray, np.ndarray]:
             os.environ.pop("MINARI_DATASETS_PATH", None)
         else:
             os.environ["MINARI_DATASETS_PATH"] = previous
-    return dataset, np.concatenate(obs).astype(np.float32), np.concatenate(act).astype(np.float32)
+    return dataset, [o.astype(np.float32) for o in obs], [a.astype(np.float32) for a in act]
 
 
-def _model(env_spec, obs: np.ndarray, seed: int, net: list[int]):
+def _model(env_spec, obs: np.ndarray, seed: int, net: list[int], chunk: int = 1):
+    """A TD3 model on the dataset's env whose actor outputs ``chunk`` actions, and the statistics."""
     import gymnasium as gym
     from stable_baselines3 import TD3
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-    venv = VecNormalize(DummyVecEnv([lambda: gym.make(env_spec)]), norm_obs=True, norm_reward=False, training=False)
+    class ChunkSpace(gym.Wrapper):  # the model's action is the chunk; this env is never stepped
+        def __init__(self, env):
+            super().__init__(env)
+            self.action_space = gym.spaces.Box(-1.0, 1.0, (chunk * env.action_space.shape[0],), dtype=np.float32)
+
+    def make():
+        env = gym.make(env_spec)
+        return ChunkSpace(env) if chunk > 1 else env
+
+    venv = VecNormalize(DummyVecEnv([make]), norm_obs=True, norm_reward=False, training=False)
     rms: Any = venv.obs_rms
     rms.mean = obs.mean(0).astype(np.float64)
     rms.var = np.maximum(obs.std(0), STD_FLOOR).astype(np.float64) ** 2
@@ -82,9 +105,20 @@ def _model(env_spec, obs: np.ndarray, seed: int, net: list[int]):
 
 
 def train_bc(
-    model, venv, obs: np.ndarray, act: np.ndarray, epochs: int, batch_size: int, lr: float, seed: int
+    model,
+    venv,
+    obs: np.ndarray,
+    act: np.ndarray,
+    epochs: int,
+    batch_size: int,
+    lr: float,
+    seed: int,
+    mask: np.ndarray | None = None,
 ) -> list[float]:
-    """Fit ``model.actor`` to the pairs by MSE (Adam); the target actor gets the same weights. Loss per epoch."""
+    """Fit ``model.actor`` to the pairs by MSE (Adam); the target actor gets the same weights. Loss per epoch.
+
+    ``act`` (N, chunk * m) with ``mask`` (N, chunk): entries of a masked step do not count.
+    """
     import torch
 
     torch.set_num_threads(1)  # two threads on two shared cores ran this 10-20x slower (README, zoo)
@@ -92,6 +126,9 @@ def train_bc(
     rng = np.random.default_rng(seed)
     x = torch.as_tensor(venv.normalize_obs(obs), dtype=torch.float32)
     y = torch.as_tensor(np.clip(act, -1.0, 1.0), dtype=torch.float32)
+    w = None if mask is None else torch.as_tensor(mask, dtype=torch.float32)
+    if w is not None:
+        w = w.repeat_interleave(y.shape[1] // w.shape[1], dim=1)  # (N, chunk * m), step-major like the targets
     actor = model.actor
     opt = torch.optim.Adam(actor.parameters(), lr=lr)
     losses = []
@@ -100,7 +137,8 @@ def train_bc(
         total = 0.0
         for start in range(0, len(x), batch_size):
             idx = torch.as_tensor(order[start : start + batch_size])
-            loss = torch.mean((actor(x[idx]) - y[idx]) ** 2)
+            err = (actor(x[idx]) - y[idx]) ** 2
+            loss = torch.mean(err) if w is None else torch.sum(w[idx] * err) / torch.sum(w[idx])
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -123,6 +161,20 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--batch-size", type=int, default=256, help="pairs per gradient step (default: 256)")
     p.add_argument("--lr", type=float, default=1e-3, help="Adam's learning rate (default: 1e-3)")
     p.add_argument("--net", default="256,256", help="hidden layer sizes (default: 256,256)")
+    p.add_argument(
+        "--chunk",
+        type=int,
+        default=1,
+        help="predict this many future actions per step and execute their temporal ensemble (ACT's action "
+        "chunking; 1 = plain behaviour cloning, the default)",
+    )
+    p.add_argument(
+        "--ensemble-k",
+        type=float,
+        default=0.01,
+        help="temporal-ensembling weight: a prediction n steps old weighs exp(k n) against the newest "
+        "(default: 0.01, ACT's; 0 = plain mean)",
+    )
     p.add_argument("--out", default=None, help="run folder (default: runs/bc_<dataset name>_s<seed>)")
     return p
 
@@ -139,6 +191,10 @@ def _check(opts) -> list[int]:
         net = []
     if not net or min(net) < 1:
         raise ImitationError(f"--net {opts.net!r}: expected comma-separated layer sizes >= 1, e.g. 256,256")
+    try:
+        check_chunking(opts.chunk, opts.ensemble_k)
+    except ValueError as exc:
+        raise ImitationError(f"--chunk {opts.chunk} --ensemble-k {opts.ensemble_k}: {exc}") from None
     return net
 
 
@@ -160,6 +216,7 @@ def _config(dataset, opts, net: list[int], n_pairs: int, seconds: float, loss: f
         "max_episode_steps": spec.max_episode_steps,
         "env_kwargs": {k: list(v) if isinstance(v, tuple) else v for k, v in spec.kwargs.items()},
         "bc": {"epochs": opts.epochs, "batch_size": opts.batch_size, "lr": opts.lr, "net": net},
+        **({"chunk": {"horizon": opts.chunk, "ensemble_k": opts.ensemble_k}} if opts.chunk > 1 else {}),
         "pairs": n_pairs,
         "final_mse": loss,
         "wall_time_s": round(seconds, 1),
@@ -170,19 +227,22 @@ def _config(dataset, opts, net: list[int], n_pairs: int, seconds: float, loss: f
 def main(argv: list[str] | None = None) -> Path:
     opts = _parser().parse_args(argv)
     net = _check(opts)
-    dataset, obs, act = load_demos(Path(opts.dataset))
+    dataset, obs_eps, act_eps = load_demo_episodes(Path(opts.dataset))
+    obs = np.concatenate(obs_eps)
+    act, mask = (np.concatenate(act_eps), None) if opts.chunk == 1 else chunk_targets(act_eps, opts.chunk)
     out = Path(opts.out or f"runs/bc_{Path(opts.dataset).name}_s{opts.seed}")
     if (out / "model.zip").exists():
         raise ImitationError(f"{str(out)!r} already holds a model.zip: choose another --out")
     ensure_writable(out)
     t0 = time.perf_counter()
-    model, venv = _model(dataset.spec.env_spec, obs, opts.seed, net)
-    losses = train_bc(model, venv, obs, act, opts.epochs, opts.batch_size, opts.lr, opts.seed)
+    model, venv = _model(dataset.spec.env_spec, obs, opts.seed, net, opts.chunk)
+    losses = train_bc(model, venv, obs, act, opts.epochs, opts.batch_size, opts.lr, opts.seed, mask)
     seconds = time.perf_counter() - t0
     from dualarm_env.learning.loading import write_save
 
     # the config first: a folder cut short holds no model.zip, or a model with its config
     atomic_write_text(out / "config.yaml", _config(dataset, opts, net, len(obs), seconds, losses[-1]))
+    model.replay_buffer = None  # empty (cloning fills none) but preallocated: saved, 0.1-0.7 GB of zeros
     write_save(model, out / "model.zip")
     venv.close()
     print(f"fitted {len(obs)} pairs in {seconds:.1f} s (final MSE {losses[-1]:.3g}); wrote {out}")

@@ -1,7 +1,7 @@
 """Trained Stable-Baselines3 policies: the shipped ones, and loading any for evaluation.
 
-(Over 600 lines for now: besides loading, it holds the save manifests the trainer and the loader
-share, which check that a save is complete; they are to move next to the trainer's saves.)
+(Over 600 lines for now: it also holds the save manifests the trainer and the loader share; they
+are to move next to the trainer's saves.)
 
 This module does not import the trainer (:mod:`dualarm_env.learning.train`); Stable-Baselines3 is
 imported only when a model is loaded, so ``import dualarm_env.learning.loading`` is cheap.
@@ -67,6 +67,7 @@ from typing import TYPE_CHECKING, Any
 from dualarm_env.common.config import load_yaml, parse_yaml
 from dualarm_env.common.io import atomic_write_text
 from dualarm_env.exceptions import ConfigError, ModelLoadError, OutputError
+from dualarm_env.learning.chunking import chunked
 
 if TYPE_CHECKING:  # pragma: no cover
     import gymnasium as gym
@@ -611,7 +612,7 @@ class LoadedPolicy:
     """What :func:`load_policy` returns.
 
     Attributes:
-        model: the SB3 algorithm (SAC/TD3/PPO, or CAPSSAC).
+        model: the SB3 algorithm (SAC/TD3/PPO, CAPSSAC; a dualarm-imitate --chunk run's in a ChunkedModel).
         obs_rms: the VecNormalize statistics (a VecNormalize with ``training=False``,
             ``norm_reward=False`` and no env attached) or None when the run did not normalise.
         env: when ``load_policy`` got an ``env``: it as a VecEnv (a gym.Env is put in a
@@ -682,7 +683,7 @@ def load_policy(
         raise ModelLoadError(f"model file {str(path)!r} does not exist")
     config, config_path, kind = _find_config(path)
     algo = (config.get("algo") if kind == "run" else None) or algo or algo_from_zip(path)
-    model = load_model(algo, path, device=device)
+    model = chunked(config, load_model(algo, path, device=device))  # unchanged unless a --chunk run
     stats_path = _find_stats(path, config, config_path)
     obs_rms = vec = None
     if stats_path is not None:
@@ -695,6 +696,4 @@ def load_policy(
         if stats_path is not None:
             vec = load_vecnormalize(stats_path, vec)
             vec.training, vec.norm_reward = False, False
-    return LoadedPolicy(
-        model=model, obs_rms=obs_rms, env=vec, config=config, path=path, stats_path=stats_path, config_path=config_path
-    )
+    return LoadedPolicy(model, obs_rms, vec, config, path, stats_path=stats_path, config_path=config_path)
