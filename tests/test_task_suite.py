@@ -179,3 +179,21 @@ def test_heavy_a_fast_plan_breaks_the_grasp_a_slow_one_carries():
     # the same fast plan carries the default's light bar with the heavy task's grasp and speed limits
     light, _, _ = _carry("DualArmCarryHeavy-v0", seed, 0.6, object_mass_range=(0.3, 0.5), com_offset_range=0.02)
     assert light["is_success"] and not light["grasp_broken"]
+
+
+@pytest.mark.parametrize("env_id", SUITE)
+def test_a_training_run_records_the_tasks_own_parameters(env_id):
+    """dualarm-train's run record (env_kwargs_effective) is what the env made with that id uses:
+    a suite id's registered preset counts (heavy: the 7.2 N grip), explicit arguments beat it."""
+    from dualarm_env.learning.config import effective_env_kwargs, env_arguments
+
+    recorded = effective_env_kwargs(env_id, {"action_mode": "object"})
+    env = gym.make(env_id, action_mode="object")
+    made = env.unwrapped.params.as_dict()
+    env.close()
+    for k, v in made.items():
+        if k != "max_episode_steps":
+            assert recorded[k] == (list(v) if isinstance(v, tuple) else v), k
+    assert recorded["max_episode_steps"] == gym.spec(env_id).max_episode_steps
+    assert "grip_force_limit" in env_arguments(env_id)  # the env's parameters, checked before training
+    assert effective_env_kwargs(env_id, {"grip_force_limit": 9.0})["grip_force_limit"] == 9.0

@@ -20,7 +20,7 @@ _defaults: &defaults
 
 DualArmCarry-v0:
   <<: *defaults
-  env_kwargs:
+  env_kwargs: &b09_env
     action_mode: object
     residual_base: cartesian
     residual_scale: 0.1
@@ -28,3 +28,18 @@ DualArmCarry-v0:
     action_smoothing: 0.9
     action_filter_order: 2
     joint_jerk_weight: 5.0e-4
+
+# The same route on the tasks of the suite whose observation is the carry's (issue 25, "Learned"):
+# the residual rides the Cartesian quintic planned once, so the moving-goal, waypoint and obstacle
+# tasks, where that plan goes to the wrong place, are left out.
+DualArmCarryHard-v0:
+  <<: *defaults
+  env_kwargs: *b09_env
+
+DualArmCarryHeavy-v0:
+  <<: *defaults
+  env_kwargs: *b09_env
+
+DualArmCarryDisturbance-v0:
+  <<: *defaults
+  env_kwargs: *b09_env

@@ -241,7 +241,7 @@ def _creator(env_id: str):
 def _is_dualarm(env_id: str) -> bool:
     from dualarm_env.envs.carry.env import DualArmCarryEnv
 
-    return _creator(env_id) is DualArmCarryEnv
+    return isinstance(c := _creator(env_id), type) and issubclass(c, DualArmCarryEnv)  # a suite task too
 
 
 def _signature_parameters(env_id: str) -> dict[str, inspect.Parameter] | None:
@@ -270,14 +270,14 @@ def env_arguments(env_id: str) -> set[str] | None:
 def effective_env_kwargs(env_id: str, env_kwargs: dict, max_episode_steps: int | None = None) -> dict:
     """Every env parameter's value as the env will see it (YAML-able; for the run record).
 
-    DualArmCarry-v0: ``EnvParams.build(config, **env_kwargs).as_dict()`` (defaults < preset <
-    explicit), with the horizon (``max_episode_steps``, else the registered one) filled in when the
+    DualArmCarry-v0 and the suite: ``EnvParams.build(config, **env_kwargs).as_dict()`` (defaults <
+    preset, the given one or the id's registered one < explicit), with the horizon (``max_episode_steps``, else the registered one) filled in when the
     parameters leave it to the TimeLimit. Another env: its constructor defaults overlaid with env_kwargs.
     """
     if _is_dualarm(env_id):
         kw = {k: v for k, v in env_kwargs.items() if k not in ENV_EXTRA_ARGS}
-        try:
-            eff = EnvParams.build(env_kwargs.get("config"), **kw).as_dict()
+        try:  # the preset: the given one, else the id's registered one (a task of the suite)
+            eff = EnvParams.build(env_kwargs.get("config", _spec(env_id).kwargs.get("config")), **kw).as_dict()
         except InvalidInput as exc:
             raise ConfigError(f"env arguments {env_kwargs}: {exc}") from exc
         if eff.get("max_episode_steps") is None:
