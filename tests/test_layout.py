@@ -138,7 +138,6 @@ def test_the_private_check_sees_a_read():
 #: The files still over the size the house allows (600 lines), at their size now: a ceiling each
 #: may only shrink to, until it is split; every other file stays at or under 600.
 OVERSIZE = {
-    "envs/carry/env.py": 1028,
     "learning/train.py": 974,
     "evaluation/benchmark.py": 961,
     "evaluation/seed_stats.py": 838,
@@ -154,3 +153,46 @@ def test_file_sizes_only_shrink():
         n = len(path.read_text().splitlines())
         limit = OVERSIZE.get(rel, 600)
         assert n <= limit, f"{rel}: {n} lines, over {limit} (split it; the house limit is 600)"
+
+
+#: Functions allowed over 80 lines besides the compiled kernels (``@jit``), with the reason.
+LONG_FUNCTIONS = {
+    # a copy of SB3's SAC.train with the CAPS terms added; a test diffs it against the installed one
+    "learning/algos/caps.py:train": 123,
+}
+
+
+def _sizes(kind) -> list[tuple[str, int, ast.AST]]:
+    out = []
+    for path in PKG.rglob("*.py"):
+        rel = str(path.relative_to(PKG))
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, kind):
+                out.append((f"{rel}:{node.name}", node.end_lineno - node.lineno + 1, node))
+    return out
+
+
+def _compiled(node) -> bool:
+    return any(isinstance(d, ast.Name) and d.id in ("jit", "njit") for d in node.decorator_list)
+
+
+def test_no_class_is_over_400_lines():
+    big = [(name, n) for name, n, _ in _sizes(ast.ClassDef) if n > 400]
+    assert big == [], f"classes over 400 lines (docstring included): {big}"
+
+
+def test_no_function_is_over_80_lines_outside_the_compiled_kernels():
+    found = _sizes((ast.FunctionDef, ast.AsyncFunctionDef))
+    big = [(name, n) for name, n, node in found if n > LONG_FUNCTIONS.get(name, 80) and not _compiled(node)]
+    assert big == [], f"functions over 80 lines: {big}"
+    assert [name for name, n, _ in found if name in LONG_FUNCTIONS and n > 80] == list(LONG_FUNCTIONS)
+
+
+def test_the_size_checks_see_a_big_class_and_function(tmp_path, monkeypatch):
+    body = "\n".join(f"        x{i} = {i}" for i in range(90))
+    (tmp_path / "big.py").write_text(f"class Big:\n    def f(self):\n{body}\n" + "    y = 1\n" * 320)
+    monkeypatch.setattr(sys.modules[__name__], "PKG", tmp_path)
+    with pytest.raises(AssertionError, match=r"Big"):
+        test_no_class_is_over_400_lines()
+    with pytest.raises(AssertionError, match=r"big.py:f"):
+        test_no_function_is_over_80_lines_outside_the_compiled_kernels()

@@ -574,6 +574,19 @@ def _carry_figures(out: Path, t, R, obj_p, obj_v, l_p, l_v, r_p, r_v, acc) -> li
     return files
 
 
+def _carry_row(env, time: float, sites: tuple[int, int], obj: tuple[int, int]) -> np.ndarray:
+    """One control step of the carry: time [s]; the bar's position and velocity; each hand's; the
+    grasp error [m, deg], the internal force [N] and the velocity-constraint residual [m/s]."""
+    m, d, (sl, sr), (qa, va) = env.model, env.data, sites, obj
+    V_l, V_r = _site_velocity(m, d, sl), _site_velocity(m, d, sr)
+    residual = np.linalg.norm(V_r[:3] - (V_l[:3] + np.cross(V_l[3:], d.site_xpos[sr] - d.site_xpos[sl])))
+    gp, gr = env.grasp_error()
+    extra = [gp, np.degrees(gr), env.internal_force(), residual]
+    return np.concatenate(
+        [[time], d.qpos[qa : qa + 3], d.qvel[va : va + 3], d.site_xpos[sl], V_l[:3], d.site_xpos[sr], V_r[:3], extra]
+    )
+
+
 def step4_carry(out: Path, quick: bool = False) -> dict:
     """Both arms carry the bar in ``DualArmCarry-v0``: the master follows a quintic, the slave
     follows through the env's master-slave projection (the paper's eqs. 9-11).
@@ -592,7 +605,7 @@ def step4_carry(out: Path, quick: bool = False) -> dict:
         action_mode="master", terminate_on_success=False, object_mass_range=(0.4, 0.4), com_offset_range=0.0
     )
     obs, _ = env.reset(seed=CARRY_SEED)
-    m, d = env.model, env.data
+    m = env.model
     duration = 2.0 if quick else 5.0
     n = int(round(duration / env.dt))
     t = np.arange(n + 1) * env.dt
@@ -603,8 +616,8 @@ def step4_carry(out: Path, quick: bool = False) -> dict:
     q0 = obs[OBS["q_left"]].astype(float)
     q_goal = K.ik(K.LEFT_ARM, target, q0, restarts=0).q
     Q, QD, _ = quintic(q0, q_goal, t)
-    sl, sr = m.site("left/ee").id, m.site("right/ee").id
-    obj_qpos, obj_qvel = int(m.joint("object").qposadr[0]), int(m.joint("object").dofadr[0])
+    sites = m.site("left/ee").id, m.site("right/ee").id
+    obj = int(m.joint("object").qposadr[0]), int(m.joint("object").dofadr[0])
     rows, broken = [], 0
     for k in range(n + 1):
         if k > 0:
@@ -612,24 +625,7 @@ def step4_carry(out: Path, quick: bool = False) -> dict:
             action = (QD[k] + 5.0 * (Q[k] - q)) / env.params.max_joint_speed
             obs, _, _, _, info = env.step(np.clip(action, -1, 1))
             broken += info["grasp_broken"]
-        V_l, V_r = _site_velocity(m, d, sl), _site_velocity(m, d, sr)
-        r = d.site_xpos[sr] - d.site_xpos[sl]
-        residual = np.linalg.norm(V_r[:3] - (V_l[:3] + np.cross(V_l[3:], r)))
-        gp, gr = env.grasp_error()
-        rows.append(
-            np.concatenate(
-                [
-                    [t[k]],
-                    d.qpos[obj_qpos : obj_qpos + 3],
-                    d.qvel[obj_qvel : obj_qvel + 3],
-                    d.site_xpos[sl],
-                    V_l[:3],
-                    d.site_xpos[sr],
-                    V_r[:3],
-                    [gp, np.degrees(gr), env.internal_force(), residual],
-                ]
-            )
-        )
+        rows.append(_carry_row(env, t[k], sites, obj))
     R = np.array(rows)
     obj_p, obj_v, l_p, l_v, r_p, r_v = (R[:, i : i + 3] for i in (1, 4, 7, 10, 13, 16))
     acc = {name: np.gradient(v, env.dt, axis=0) for name, v in (("object", obj_v), ("left", l_v), ("right", r_v))}

@@ -15,6 +15,7 @@ from dualarm_env.exceptions import InvalidInput
 
 __all__ = [
     "check_action",
+    "check_reset_options",
     "validate_render",
     "payload_mass",
     "com_offset",
@@ -117,3 +118,18 @@ def check_action(action, n_act: int, mode: str) -> np.ndarray:
         bad = np.flatnonzero(~np.isfinite(a)).tolist()
         raise InvalidInput(f"action has non-finite entries at indices {bad}: {a}")
     return out
+
+
+RESET_OPTIONS = ("start_pose", "goal_pose", "object_mass", "com_offset")
+
+
+def check_reset_options(options) -> None:
+    """``reset(options=...)``: None or a dict of :data:`RESET_OPTIONS` (their values are checked where used)."""
+    if options is not None and not isinstance(options, dict):
+        raise InvalidInput(f"reset options must be a dict (or None), got {type(options).__name__}: {options!r}")
+    if options is not None:
+        unknown = set(options) - set(RESET_OPTIONS)
+        if unknown:
+            raise InvalidInput(
+                f"unknown reset option(s) {sorted(unknown)}; expected start_pose, goal_pose, object_mass, com_offset"
+            )

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -166,13 +167,26 @@ def _finite_number(x: Any) -> bool:
     return isinstance(x, (int, float, np.floating, np.integer)) and not isinstance(x, bool) and math.isfinite(x)
 
 
-def _validate(p: EnvParams) -> None:
-    from dualarm_env.envs.carry.tasks import TASK_PRESETS
+def _need(p: EnvParams) -> Callable[[bool, str, str], None]:
+    """``need(cond, key, expected)``: raise InvalidInput naming ``key``, its value and what was expected."""
 
     def need(cond: bool, key: str, expected: str) -> None:
         if not cond:
             raise InvalidInput(f"{key}={getattr(p, key)!r} is invalid: expected {expected}")
 
+    return need
+
+
+def _validate(p: EnvParams) -> None:
+    """Every parameter's type and range, and the combinations and model limits they must respect."""
+    _validate_action_and_reward(p)
+    _validate_episode_and_robot(p)
+
+
+def _validate_action_and_reward(p: EnvParams) -> None:
+    from dualarm_env.envs.carry.tasks import TASK_PRESETS
+
+    need = _need(p)
     need(p.action_mode in ACTION_MODES, "action_mode", f"one of {ACTION_MODES}")
     need(isinstance(p.task, str) and p.task in TASK_PRESETS, "task", f"one of {tuple(TASK_PRESETS)}")
     need(_is_int(p.frame_skip) and p.frame_skip >= 1, "frame_skip", "an int >= 1")
@@ -221,6 +235,10 @@ def _validate(p: EnvParams) -> None:
         "max_episode_steps",
         "None or an int >= 1",
     )
+
+
+def _validate_episode_and_robot(p: EnvParams) -> None:
+    need, mr = _need(p), p.object_mass_range
     for key in ("terminate_on_success", "terminate_on_grasp_break", "terminate_on_collision"):
         need(isinstance(getattr(p, key), (bool, np.bool_)), key, "a bool")
     need(p.success_criterion in SUCCESS_CRITERIA, "success_criterion", f"one of {SUCCESS_CRITERIA}")
