@@ -141,7 +141,7 @@ OVERSIZE = {
     "learning/train.py": 974,
     "evaluation/benchmark.py": 961,
     "evaluation/seed_stats.py": 838,
-    "analysis/paper.py": 741,
+    "analysis/paper.py": 737,
     "learning/loading.py": 699,
     "learning/config.py": 689,
 }
