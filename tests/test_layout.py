@@ -142,7 +142,6 @@ OVERSIZE = {
     "evaluation/benchmark.py": 961,
     "evaluation/seed_stats.py": 838,
     "analysis/paper.py": 737,
-    "learning/loading.py": 699,
     "learning/config.py": 689,
 }
 
