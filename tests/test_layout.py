@@ -140,7 +140,6 @@ def test_the_private_check_sees_a_read():
 OVERSIZE = {
     "learning/train.py": 974,
     "evaluation/benchmark.py": 961,
-    "evaluation/seed_stats.py": 838,
     "analysis/paper.py": 737,
     "learning/config.py": 689,
 }

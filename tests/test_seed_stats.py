@@ -17,6 +17,7 @@ import pytest
 from dualarm_env.benchmark_report import EPISODE_FIELDS
 
 from dualarm_env import seed_stats as S
+from dualarm_env.evaluation import stats as statistics
 from dualarm_env.exceptions import InvalidInput
 
 FIELDS = list(EPISODE_FIELDS) + [f for f in ("jerk_ratio", "collided") if f not in EPISODE_FIELDS]
@@ -100,7 +101,7 @@ def rliable_backend(monkeypatch):
     """seed_stats with rliable.library in use (imported through the pandas shim if needed)."""
     metrics = pytest.importorskip("rliable.metrics")
     library = _import_rliable_library()
-    monkeypatch.setattr(S, "_rliable", lambda: (metrics, library, ""))
+    monkeypatch.setattr(statistics, "_rliable", lambda: (metrics, library, ""))
     return library
 
 

@@ -74,38 +74,37 @@ _ENV_TESTS = (
     "tests/test_kernels.py",
     "tests/test_carry_real.py",  # from dad6071 on: arrival at rest, self-collisions, imperfections
 )
-_ENV_FUNCTIONS = tuple(
-    f"DualArmCarryEnv.{name}"
-    for name in (
-        # the step pipeline: validate -> project -> simulate -> observe -> grip -> reward -> end
-        "step",
-        "_check_action",
-        "joint_rates",
-        "_ref_kinematics",
-        "_observe",
-        "_physics_error",
-        "_warning_names",
-        "_check_grip",
-        "_self_collisions",  # (this and the next three from dad6071 on)
-        "_bar_speeds",
-        "_noisy_copy",
-        "_sensor_view",
-        "_step_state",
-        "_get_rew",
-        # reset
-        "reset",
-        "reset_model",
-        "_set_payload",
-        "_draw_imperfections",
-        # the measurements the reward and termination read
-        "grasp_wrenches",
-        "internal_force",
-        "grasp_error",
-        "_relative_hand_pose",
-        # the horizon (the elapsed-time observation and the TimeLimit)
-        "_set_horizon",
-    )
-) + ("sync_horizon",)
+# The env's step pipeline and reset, by the layer that holds each function (envs/carry/scene.py <
+# sensing.py < imperfect.py < pipeline.py < env.py): validate -> command -> project -> simulate ->
+# observe -> grip -> reward -> end; reset; the measurements the reward and termination read; the horizon
+_ENV_LAYERS = {
+    "env": ("env.py", "DualArmCarryEnv", ("step", "reset", "reset_model", "_set_horizon")),
+    "env_pipeline": (
+        "pipeline.py",
+        "ActionPipeline",
+        ("_check_action", "joint_rates", "_ref_kinematics", "_command_of", "_drive", "_controller_view"),
+    ),
+    "env_sensing": (
+        "sensing.py",
+        "CarrySensing",
+        (
+            "_observe",
+            "_physics_error",
+            "_warning_names",
+            "_check_grip",
+            "_self_collisions",
+            "_bar_speeds",
+            "_step_state",
+            "_get_rew",
+            "grasp_wrenches",
+            "internal_force",
+            "grasp_error",
+            "_relative_hand_pose",
+        ),
+    ),
+    "env_imperfect": ("imperfect.py", "ImperfectRobot", ("_noisy_copy", "_sensor_view", "_draw_imperfections")),
+    "env_scene": ("scene.py", "CarryScene", ("_set_payload", "_draw_payload", "_start_and_goal")),
+}
 
 _BENCHMARK_TESTS = (
     "tests/test_mutation_benchmark.py",
@@ -120,7 +119,14 @@ _BENCHMARK_FILES = (  # not committed yet: the working tree's
 )
 
 MODULES: dict[str, Module] = {
-    "env": Module("dualarm_env/envs/carry/env.py", (*_ENV_TESTS, "tests/test_mutation_env.py"), _ENV_FUNCTIONS),
+    **{
+        key: Module(
+            f"dualarm_env/envs/carry/{file}",
+            (*_ENV_TESTS, "tests/test_mutation_env.py"),
+            tuple(f"{cls}.{f}" for f in functions) + (("sync_horizon",) if key == "env" else ()),
+        )
+        for key, (file, cls, functions) in _ENV_LAYERS.items()
+    },
     "carry_task": Module(  # the carry task's rules on the task seam (reward, success, start and goal)
         "dualarm_env/envs/carry/task.py",
         (*_ENV_TESTS, "tests/test_mutation_env.py", "tests/test_mutation_success.py"),
@@ -164,7 +170,12 @@ MODULES: dict[str, Module] = {
     "seed_stats": Module(
         "dualarm_env/evaluation/seed_stats.py",
         ("tests/test_seed_stats.py", "tests/test_mutation_stats.py"),
-        ("score_matrix", "_config_result", "_improvement", "analyse"),
+        ("_config_result", "_improvement", "analyse"),
+    ),
+    "seed_data": Module(
+        "dualarm_env/evaluation/seed_data.py",
+        ("tests/test_seed_stats.py", "tests/test_mutation_stats.py"),
+        ("score_matrix",),
     ),
     "sweep": Module(
         "dualarm_env/sweep/results.py",
@@ -174,6 +185,7 @@ MODULES: dict[str, Module] = {
     "learned": Module(
         "dualarm_env/learning/loading.py", ("tests/test_learned.py", "tests/test_mutation_loading.py"), ("load_policy",)
     ),
+    "saves": Module("dualarm_env/learning/saves.py", ("tests/test_learned.py", "tests/test_mutation_loading.py"), ()),
     "train_config": Module(
         "dualarm_env/learning/config.py",
         (
