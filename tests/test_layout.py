@@ -138,10 +138,9 @@ def test_the_private_check_sees_a_read():
 #: The files still over the size the house allows (600 lines), at their size now: a ceiling each
 #: may only shrink to, until it is split; every other file stays at or under 600.
 OVERSIZE = {
-    "learning/train.py": 974,
+    "learning/train.py": 967,
     "evaluation/benchmark.py": 961,
     "analysis/paper.py": 737,
-    "learning/config.py": 689,
 }
 
 

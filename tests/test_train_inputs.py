@@ -17,6 +17,7 @@ pytest.importorskip("stable_baselines3")
 from dualarm_env import train as T  # noqa: E402
 from dualarm_env import train_config as TC  # noqa: E402
 from dualarm_env.exceptions import ConfigError, OutputError  # noqa: E402
+from dualarm_env.learning import run_folder as RF  # noqa: E402
 
 ENV = "DualArmCarry-v0"
 TINY = ["--total-timesteps", "10", "--hyperparams", "learning_starts=0", "--no-progress"]  # a run that would learn
@@ -95,7 +96,7 @@ def run_config(tmp_path, **changes):
             cfg[head][sub] = value
         else:
             cfg[key] = value
-    TC.write_run_config(cfg, run)
+    RF.write_run_config(cfg, run)
     return run
 
 

@@ -23,6 +23,7 @@ from stable_baselines3 import PPO  # noqa: E402
 from dualarm_env import learned as L  # noqa: E402
 from dualarm_env import train as T  # noqa: E402
 from dualarm_env import train_config as TC  # noqa: E402
+from dualarm_env.learning import run_folder as RF  # noqa: E402
 
 SMALL = ["--hyperparams", "max_episode_steps=50", "--hyperparams", "policy_kwargs.net_arch=[64, 64]", "--no-progress"]
 # the shipped sac config: train_freq 8, gradient_steps 4
@@ -89,7 +90,7 @@ def test_a_run_that_ends_at_its_total_says_nothing_more(run):
 
 
 def test_plans_match_what_sb3_runs(tiny):
-    cfg = TC.resume_config(T.parse_args(["--resume", str(tiny[0])]))[0]
+    cfg = RF.resume_config(T.parse_args(["--resume", str(tiny[0])]))[0]
     assert TC.timestep_plan({**cfg, "n_timesteps": 100}).end == timesteps(tiny[0] / "model.zip") == 104
     assert TC.timestep_plan({**cfg, "n_timesteps": 120}, start=104).end == 120
     assert TC.timestep_plan({**cfg, "n_timesteps": 121}, start=104).end == 128
@@ -101,7 +102,7 @@ def test_plans_match_what_sb3_runs(tiny):
 
 
 def test_the_forecast_counts_a_checkpoint_per_multiple_passed_and_the_last_save(tiny):
-    cfg = TC.resume_config(T.parse_args(["--resume", str(tiny[0])]))[0]  # rollouts of 8, checkpoint_freq 50
+    cfg = RF.resume_config(T.parse_args(["--resume", str(tiny[0])]))[0]  # rollouts of 8, checkpoint_freq 50
 
     def saves(asked, start=0, **kw):
         return T._checkpoints_ahead({**cfg, **kw}, TC.timestep_plan({**cfg, "n_timesteps": asked, **kw}, start))
@@ -208,7 +209,7 @@ def test_after_a_resume_the_new_save_takes_the_buffer_over(run):
 # ------------------------------------------------------------------------------ how big the run folder gets
 def test_the_replay_buffer_estimate_is_the_size_of_the_file_sb3_writes(tiny, tmp_path):
     # the estimate is taken on a fresh model, before any transition; the file is the trained run's
-    cfg = TC.resume_config(T.parse_args(["--resume", str(tiny[0])]))[0]
+    cfg = RF.resume_config(T.parse_args(["--resume", str(tiny[0])]))[0]
     model, env, eval_env = T._new_model(cfg, tmp_path)
     try:
         estimate, model_estimate = T.replay_buffer_file_bytes(model), T.model_file_bytes(model)

@@ -25,7 +25,7 @@ pytest.importorskip("stable_baselines3")
 
 from dualarm_env import learned as L  # noqa: E402
 from dualarm_env import train as T  # noqa: E402
-from dualarm_env import train_config as TC  # noqa: E402
+from dualarm_env.learning import run_folder as RF  # noqa: E402
 
 SMALL = ["--hyperparams", "max_episode_steps=50", "--hyperparams", "policy_kwargs.net_arch=[64, 64]", "--no-progress"]
 QUIET = ["--eval-freq", "0", "--checkpoint-freq", "0", "--no-progress"]
@@ -83,7 +83,7 @@ def resume(run: Path, *extra: str) -> Path:
 def test_resume_continues_the_saved_weights_and_optimiser_state(run):
     # the model --resume hands to model.learn, before any new update, against the zip read directly
     saved, data = zip_state(run / "model.zip")
-    cfg, run_dir = TC.resume_config(T.parse_args(["--resume", str(run), "--no-progress"]))
+    cfg, run_dir = RF.resume_config(T.parse_args(["--resume", str(run), "--no-progress"]))
     model, env, eval_env = T._resumed_model(cfg, run_dir, "test")
     try:
         assert model.num_timesteps == data["num_timesteps"] == 200

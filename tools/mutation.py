@@ -186,6 +186,9 @@ MODULES: dict[str, Module] = {
         "dualarm_env/learning/loading.py", ("tests/test_learned.py", "tests/test_mutation_loading.py"), ("load_policy",)
     ),
     "saves": Module("dualarm_env/learning/saves.py", ("tests/test_learned.py", "tests/test_mutation_loading.py"), ()),
+    "run_folder": Module(
+        "dualarm_env/learning/run_folder.py", ("tests/test_train_resume.py", "tests/test_train_inputs.py"), ()
+    ),
     "train_config": Module(
         "dualarm_env/learning/config.py",
         (

@@ -133,25 +133,18 @@ from dualarm_env.common.cli import run_command
 from dualarm_env.common.io import atomic_write_text, ensure_writable
 from dualarm_env.exceptions import ConfigError, DualArmError, ModelLoadError, OutputError
 from dualarm_env.learning import loading as L
+from dualarm_env.learning import run_folder as RF
 from dualarm_env.learning.algos.pink import attach_pink, pink_action_noise
 from dualarm_env.learning.config import (
     PROG,
     Args,
     TimestepPlan,
     check_training_happens,
-    exclusive,
-    free_name,
-    new_run_folder,
     parse_args,
-    remove_temporaries,
-    repair_monitors,
     resolve_config,
-    resume_config,
     split_horizon,
     timestep_plan,
-    trim_eval_logs,
     versions,
-    write_run_config,
 )
 from dualarm_env.learning.loading import LoadedPolicy, latest_model, load_model, load_policy, load_vecnormalize
 from dualarm_env.learning.schema import ALGOS, OFF_POLICY, build_hyperparams, load_config, validate_config
@@ -509,7 +502,7 @@ def _preload_evaluations(ev: EvalCallback, npz: Path, n_episodes: int) -> None:
         if "successes" in old and len(old["successes"]) == len(results):
             ev.evaluations_successes = old["successes"].tolist()
     else:  # a different --eval-episodes: keep the old file beside the new one
-        os.replace(npz, free_name(npz.with_name(f"evaluations.before_{int(old['timesteps'][-1])}.npz")))
+        os.replace(npz, RF.free_name(npz.with_name(f"evaluations.before_{int(old['timesteps'][-1])}.npz")))
 
 
 def _callbacks(cfg: dict, run_dir: Path, eval_env: VecEnv, signals: _Signals) -> list[BaseCallback]:
@@ -809,7 +802,7 @@ def _set_aside(skipped: list[tuple[Path, str]], chosen: Path, run_dir: Path) -> 
 def _resumed_model(cfg: dict, run_dir: Path, command: str) -> tuple[BaseAlgorithm, VecEnv, VecEnv]:
     """The newest intact save of the run on fresh envs, with its replay buffer and statistics."""
     for folder in (run_dir, run_dir / "checkpoints", run_dir / "eval"):
-        remove_temporaries(folder)
+        RF.remove_temporaries(folder)
     model, path, vn_path = _newest_save(cfg, run_dir)
     start = model.num_timesteps
     env, eval_env = build_envs(cfg, run_dir, cfg["seed"] + start, vn_path)
@@ -819,8 +812,8 @@ def _resumed_model(cfg: dict, run_dir: Path, command: str) -> tuple[BaseAlgorith
         _close(env, eval_env)
         raise ModelLoadError(f"the save {str(path)!r} does not fit the run's env: {exc}") from exc
     _pink(cfg, model, cfg["seed"] + start)  # a save does not carry its exploration distribution
-    trim_eval_logs(run_dir, start)
-    repair_monitors(run_dir)
+    RF.trim_eval_logs(run_dir, start)
+    RF.repair_monitors(run_dir)
     set_random_seed(cfg["seed"] + start)
     cfg["resumes"] = [
         *list(cfg.get("resumes") or []),
@@ -867,7 +860,7 @@ def _command(argv: list[str] | None, restore_signals: bool) -> Path:
 
 def _main(args: Args, command: str, signals: _Signals) -> Path:
     if args.resume:
-        cfg, run_dir = resume_config(args)
+        cfg, run_dir = RF.resume_config(args)
         check_training_happens(cfg, _total_from(args, cfg, str(run_dir / "config.yaml")), resume=True)
         for sub in ("", "checkpoints", "eval", "monitor", "tb"):
             if sub == "" or (run_dir / sub).is_dir():
@@ -876,11 +869,11 @@ def _main(args: Args, command: str, signals: _Signals) -> Path:
         cfg = resolve_config(args, command)
         check_training_happens(cfg, _total_from(args, cfg, f"the config {cfg['config_file']!r}"))
         ensure_writable(args.run_dir, "--run-dir")
-        run_dir = new_run_folder(args, cfg)
+        run_dir = RF.new_run_folder(args, cfg)
     cfg["run_dir"] = str(run_dir)
     torch.set_num_threads(cfg["torch_threads"])
     try:
-        with exclusive(run_dir):
+        with RF.exclusive(run_dir):
             return _run(args, cfg, run_dir, command, signals)
     except BaseException:
         made = (run_dir / "model.zip").exists() or any((run_dir / "checkpoints").glob("*"))
@@ -901,7 +894,7 @@ def _total_from(args: Args, cfg: dict, source: str) -> str:
 def _run(args: Args, cfg: dict, run_dir: Path, command: str, signals: _Signals) -> Path:
     model, env, eval_env = _resumed_model(cfg, run_dir, command) if args.resume else _new_model(cfg, run_dir)
     try:
-        write_run_config(cfg, run_dir)
+        RF.write_run_config(cfg, run_dir)
         if cfg["n_timesteps"] <= model.num_timesteps:
             print(f"Nothing to do: the run is at {model.num_timesteps} >= {cfg['n_timesteps']} timesteps")
         else:
