@@ -191,7 +191,13 @@ def test_ctrl_c_writes_the_finished_episodes(tmp_path, monkeypatch):
         "--formats",
         "minari,lerobot",
     ]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, bufsize=0)
+    # SIGINT's default disposition in the child, as a terminal's foreground job has it: a test
+    # runner started as a background job of a script passes SIGINT on ignored, and Python then
+    # installs no KeyboardInterrupt handler (the recording went on in such a CI run)
+    default_sigint = lambda: signal.signal(signal.SIGINT, signal.SIG_DFL)  # noqa: E731
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, bufsize=0, preexec_fn=default_sigint
+    )
     seen = ""
     while "| 1/400" not in seen and proc.poll() is None:
         seen += proc.stderr.read(1)
