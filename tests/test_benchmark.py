@@ -28,6 +28,7 @@ from dualarm_env.layout import OBS  # noqa: E402
 
 from dualarm_env import benchmark as B  # noqa: E402
 from dualarm_env import benchmark_episodes, learned  # noqa: E402
+from dualarm_env.evaluation import bench_output as BO  # noqa: E402
 from dualarm_env.exceptions import OutputError  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -241,7 +242,7 @@ def test_in_process_single_worker_gives_the_same_episodes(small_run, tmp_path):
 
 # ------------------------------------------------------------------------------ errors before running
 def test_unknown_policy_errors_before_running_and_lists_the_valid_names(tmp_path, monkeypatch):
-    monkeypatch.setattr(B, "run_jobs", lambda *a, **k: pytest.fail("episodes ran"))
+    monkeypatch.setattr(BO, "run_jobs", lambda *a, **k: pytest.fail("episodes ran"))
     with pytest.raises(
         B.BenchmarkError, match=r"unknown policy 'nope'.*joint, cartesian, via, random, ruckig, sac_master"
     ):
@@ -280,7 +281,7 @@ def read_only_dir(tmp_path):
 
 
 def _no_episodes(monkeypatch):
-    monkeypatch.setattr(B, "run_jobs", lambda *a, **k: pytest.fail("episodes ran"))
+    monkeypatch.setattr(BO, "run_jobs", lambda *a, **k: pytest.fail("episodes ran"))
 
 
 def test_out_under_a_regular_file_fails_before_running(tmp_path, monkeypatch):
@@ -360,10 +361,10 @@ def test_every_file_a_run_writes_is_owned_by_its_kind(options):
     from fnmatch import fnmatch
 
     opts = B.parse_args(options)
-    owned = [pat for kind in B._run_kinds(opts) for pat in B.OWNED_FILES[kind]]
-    names = B._output_names(opts, [{"name": "sac x"}, {"name": "joint"}])
+    owned = [pat for kind in BO.run_kinds(opts) for pat in BO.OWNED_FILES[kind]]
+    names = BO.output_names(opts, [{"name": "sac x"}, {"name": "joint"}])
     assert names and all(any(fnmatch(n, pat) for pat in owned) for n in names), (names, owned)
-    others = [pat for kind, pats in B.OWNED_FILES.items() if kind not in B._run_kinds(opts) for pat in pats]
+    others = [pat for kind, pats in BO.OWNED_FILES.items() if kind not in BO.run_kinds(opts) for pat in pats]
     assert not any(fnmatch(n, pat) for n in names for pat in others)
 
 
@@ -948,7 +949,7 @@ def test_a_scaled_planner_is_the_residual_policies_base():
 def test_interrupt_note_counts_what_the_partial_file_holds(tmp_path, monkeypatch, capsys):
     # Ctrl-C right after a chunk's rows reached the partial file: the note must say what the file
     # holds (10), not the count before that write (5)
-    real_write = B.write_csv
+    real_write = BO.write_csv
     writes = []
 
     def write_then_interrupt(path, rows, fields):
@@ -963,8 +964,8 @@ def test_interrupt_note_counts_what_the_partial_file_holds(tmp_path, monkeypatch
         on_progress([{"policy": "p", "seed": s} for s in seeds[:10]])
         raise AssertionError("not reached")
 
-    monkeypatch.setattr(B, "write_csv", write_then_interrupt)
-    monkeypatch.setattr(B, "run_jobs", fake_run_jobs)
+    monkeypatch.setattr(BO, "write_csv", write_then_interrupt)
+    monkeypatch.setattr(BO, "run_jobs", fake_run_jobs)
     with pytest.raises(KeyboardInterrupt):
         B.run_kept([{}], list(range(20)), 1, tmp_path, "episodes", ["policy", "seed"])
     assert len(read_csv(tmp_path / "episodes.partial.csv")) == 10

@@ -113,6 +113,8 @@ _BENCHMARK_TESTS = (
 )
 _BENCHMARK_FILES = (  # not committed yet: the working tree's
     "dualarm_env/evaluation/benchmark.py",
+    "dualarm_env/evaluation/bench_output.py",
+    "dualarm_env/evaluation/studies.py",
     "dualarm_env/evaluation/episodes.py",
     "dualarm_env/evaluation/report.py",
     "tests/test_benchmark.py",

@@ -110,45 +110,10 @@ ignores in a clone; ``--out results/benchmark`` from a clone's root refreshes th
   displacement from its start, velocity and acceleration (finite differences of its position),
   xyz and norm -- drawn like the paper's Figures 5-7 and 9-11.
 
-``--frontier``, with the benchmark above: the time-jerk trade-off. The scripted planners
-``cartesian`` and ``joint`` run with a fixed plan duration T (``duration=T`` [s], the policy names
-``cartesian@<T>s``, ``joint@<T>s``, which ``--policies`` also accepts) for every T of
-``--frontier-durations`` (default 0.6,0.8,1.0,1.25,1.5,2.0,2.5 s), on the main run's seeds and
-payload. Output: ``frontier_episodes.csv`` (the episode columns, plus planner and duration),
-``frontier.csv`` and ``time_jerk.md`` (per planner and duration: episodes n, successes, and the
-medians over the successful episodes of time_to_success [s], rms_joint_jerk [rad/s^3] and
-jerk_ratio; ``time_jerk.md`` also gives them for the main run's policies) and, unless
-``--no-plots``, ``time_jerk.png``: left, each main-run policy's successful episodes (time to
-success against RMS joint jerk, log scale) with its median marked, and each planner's frontier,
-the line through its (median time, median RMS jerk) points labelled with the durations; right, the
-same with the jerk ratio, reference lines at 1 (the quintic) and 1.5. A policy below a planner's
-line is smoother than that planner at the same speed.
-
-``--ablation``, instead of the benchmark above: every policy with the closed-chain projection on
-(``projected`` mode: 12-D both-arm joint rates projected onto the constraint) and off (``free``
-mode: the same 12-D command, clipped per joint). ``joint`` plans both arms' quintics as in
-``projected`` mode (the policy is built on a ``projected`` env) and the same plan is fed to both
-envs; ``random`` draws the same actions in both; learned policies with a 12-D action (trained in
-``projected`` or ``free`` mode) run in both modes. Default policies: ``joint``, ``random`` and the
-shipped 12-D learned ones. Output: ``ablation.md``/``ablation.csv`` (success, grasp breaks,
-peak/mean internal force, final position error, per policy x mode) and ``ablation_episodes.csv``.
-
-``--payload-sweep``, instead of the benchmark above: held-out payloads, with the training ranges
-read from the env's defaults (mass U(0.3, 0.5) kg, CoM offset U(-0.02, 0.02)^3 m): a reference
-payload inside them (the range's middle mass, CoM offset 0), the masses 0.2, 0.6 and 0.8 kg
-(CoM offset 0) and the CoM offsets (0.04, 0, 0) and (0, 0.04, 0) m (middle mass). Output:
-``payload.md``/``payload.csv`` (success, grasp breaks, final errors per policy x payload; a column
-says whether the payload lies in that policy's training ranges) and ``payload_episodes.csv``.
-``--ablation`` and ``--payload-sweep`` may be combined; neither draws plots.
-
-The folder: a run that completes replaces every file its kind of run owns in ``--out``
-(:data:`OWNED_FILES`: a main run, with or without ``--frontier`` and plots, owns ``summary.*``,
-``episodes*.csv``, ``metrics.png``, ``curves_*.png``, ``frontier*.csv`` and ``time_jerk.*``; an
-ablation ``ablation*``; a payload sweep ``payload*``): it removes those it did not write again
-(the curves of a policy no longer benchmarked, the plots of an earlier run when this one has
-``--no-plots``, an earlier frontier), says so, and ends with ``wrote N files to <folder>``. Every
-other file in the folder is left alone, so ``--out results/benchmark`` refreshes the main run's
-files and keeps the ablation's and the payload sweep's.
+``--frontier`` (with the main run), ``--ablation`` and ``--payload-sweep`` (instead of it): the
+studies in :mod:`dualarm_env.evaluation.studies`, which documents their runs and files. The
+output folder (which files a run replaces, the partial episode files):
+:mod:`dualarm_env.evaluation.bench_output`.
 
 Progress and time: a progress bar over the episodes on stderr; ``drawing N plots ...`` before
 the plots (several seconds each) and ``drew N plots in T s`` after them; the tables are written
@@ -176,21 +141,17 @@ traceback.
 
 In-process use: :func:`main` (``argv`` list; returns a dict with the summary rows, the episode
 records, the output files and the wall time); :func:`cli` is the ``dualarm-benchmark`` command
-(returns the exit code). The code: this module (command line, the three runs),
+(returns the exit code). The code: this module (command line, the main run),
+:mod:`dualarm_env.evaluation.studies` (frontier, ablation, payload sweep),
+:mod:`dualarm_env.evaluation.bench_output` (the output folder),
 :mod:`dualarm_env.evaluation.episodes` (policies, envs, episodes, worker processes) and
 :mod:`dualarm_env.evaluation.report` (statistics, CSV, Markdown, plots). It never imports the
 trainer (:mod:`dualarm_env.learning.train`).
 """
 
-# Over 800 lines for now: the command and its three studies (main table, constraint ablation,
-# payload sweep) with the output-folder bookkeeping; the studies are to move out, as the
-# episodes and the report already did.
-
 from __future__ import annotations
 
 import argparse
-import csv
-import datetime as _dt
 import math
 import os
 import sys
@@ -198,11 +159,19 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from dualarm_env.common.cli import run_command
 from dualarm_env.common.io import atomic_write_text, ensure_writable
 from dualarm_env.envs.carry.params import ACTION_MODES
+from dualarm_env.evaluation.bench_output import (
+    WALL_TIME_COVERS,
+    check_outputs,
+    finish,
+    fixed_payload,
+    output_names,
+    results_header,
+    run_kept,
+    run_kinds,
+)
 from dualarm_env.evaluation.episodes import (
     ENV_ID,
     SCRIPTED,
@@ -212,12 +181,10 @@ from dualarm_env.evaluation.episodes import (
     payload_options,
     resolve_policies,
     run_episode,
-    run_jobs,
     safe_name,
 )
 from dualarm_env.evaluation.report import (
     EPISODE_FIELDS,
-    FRONTIER_FIELDS,
     METRICS,
     git_commit,
     machine,
@@ -227,13 +194,20 @@ from dualarm_env.evaluation.report import (
     plot_time_jerk,
     summarize,
     summary_fields,
-    time_jerk_row,
-    time_jerk_table,
     wilson_interval,
     write_csv,
 )
-from dualarm_env.evaluation.task_choice import add_task_argument, bench_env_id, task_kwargs
-from dualarm_env.exceptions import OutputError
+from dualarm_env.evaluation.studies import (
+    FRONTIER_DURATIONS,
+    ablation_specs,
+    com_offset_ignored_note,
+    frontier_specs,
+    run_ablation,
+    run_frontier,
+    run_payload_sweep,
+    write_frontier,
+)
+from dualarm_env.evaluation.task_choice import add_task_argument, task_kwargs
 from dualarm_env.learning import loading as learned
 
 __all__ = [
@@ -259,31 +233,6 @@ __all__ = [
 SEED_BASE = 1_000_000
 DEFAULT_OUT = Path("out") / "benchmark"  # relative to the working directory (git ignores /out/ in a clone)
 PROG = "dualarm-benchmark"
-FRONTIER_DURATIONS = "0.6,0.8,1.0,1.25,1.5,2.0,2.5"  # [s]
-FRONTIER_PLANNERS = ("cartesian", "joint")
-#: What the one wall time a run reports (summary.md's header, the last line) covers.
-WALL_TIME_COVERS = "from reading the options to the last file"
-#: The files each kind of run owns in --out (glob patterns). A run that completes replaces all of
-#: its kind's: those it did not write again (a policy no longer benchmarked, the plots of an
-#: earlier run when this one has --no-plots, an earlier --frontier) are removed. Nothing else in
-#: the folder is touched: a main run keeps an ablation's files, and the other way round.
-OWNED_FILES: dict[str, tuple[str, ...]] = {
-    "main": (
-        "summary.md",
-        "summary.csv",
-        "episodes.csv",
-        "episodes.partial.csv",
-        "metrics.png",
-        "curves_*.png",
-        "frontier.csv",
-        "frontier_episodes.csv",
-        "frontier_episodes.partial.csv",
-        "time_jerk.md",
-        "time_jerk.png",
-    ),
-    "ablation": ("ablation.md", "ablation.csv", "ablation_episodes.csv", "ablation_episodes.partial.csv"),
-    "payload": ("payload.md", "payload.csv", "payload_episodes.csv", "payload_episodes.partial.csv"),
-}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -418,35 +367,6 @@ def _durations(text: str) -> list[float]:
     return values
 
 
-def _fixed_payload(opts) -> dict | None:
-    if opts.mass is None and opts.com_offset is None:
-        return None
-    return {"mass": opts.mass, "com_offset": opts.com_offset}
-
-
-def results_header(opts, seeds, extra: str = "", payload: str | None = None, per: str = "policy") -> str:
-    date = _dt.datetime.now().isoformat(timespec="seconds")
-    if payload is not None:
-        pass
-    elif opts.mass is not None or opts.com_offset is not None:
-        payload = (
-            f"fixed payload mass {opts.mass if opts.mass is not None else 'random'} kg, CoM offset "
-            f"{list(opts.com_offset) if opts.com_offset is not None else 'random'} m"
-        )
-    else:
-        d = task_kwargs(opts)
-        payload = (
-            f"random payload (mass U{tuple(d['object_mass_range'])} kg, CoM offset U(+-{d['com_offset_range']})^3 m)"
-        )
-    env_id = bench_env_id(opts)
-    task = "" if env_id != ENV_ID else f", task {opts.task!r}"
-    return (
-        f"{env_id} benchmark, {date}, commit {git_commit()}, machine: {machine()}; {len(seeds)} episodes per "
-        f"{per}{task}, seeds {seeds[0]}..{seeds[-1]} (seed base {opts.seed_base}), "
-        f"{payload}{extra}."
-    )
-
-
 # ---------------------------------------------------------------------------------------------
 # main
 # ---------------------------------------------------------------------------------------------
@@ -464,7 +384,7 @@ def _policy_names(opts, notes: list[str]) -> list[str]:
 
 def _run_main(
     specs: list[dict],
-    frontier_specs: list[dict],
+    frontier_jobs: list[dict],
     seeds: list[int],
     opts,
     out: Path,
@@ -478,19 +398,19 @@ def _run_main(
     whole run's (the one the last line prints too).
     """
     rows, traces = _run_benchmark(specs, seeds, opts, out, result)
-    frontier_rows = _run_frontier(frontier_specs, seeds, opts, out, result) if opts.frontier else None
+    frontier_rows = run_frontier(frontier_jobs, seeds, opts, out, result) if opts.frontier else None
     if not opts.no_plots:
         _draw_plots(specs, rows, traces, frontier_rows, out, result)
     result["wall_time_s"] = time.time() - t0
     _write_summary(rows, seeds, opts, out, result, com_warning)
     if frontier_rows is not None:
-        _write_frontier(frontier_rows, seeds, opts, out, result)
+        write_frontier(frontier_rows, seeds, opts, out, result)
 
 
 def _run_benchmark(specs: list[dict], seeds: list[int], opts, out: Path, result: dict) -> tuple[list[dict], dict]:
     """Every policy on every seed (episodes.csv); returns (summary rows, {policy key: trace})."""
     for s in specs:
-        s["payload"] = _fixed_payload(opts)
+        s["payload"] = fixed_payload(opts)
     records, traces, episodes_csv = run_kept(
         specs, seeds, opts.workers, out, "episodes", EPISODE_FIELDS, trace=not opts.no_plots
     )
@@ -561,7 +481,7 @@ def main(argv: list[str] | None = None) -> dict:
     notes: list[str] = []
     specs = resolve_policies(_policy_names(opts, notes), opts, base_kwargs)
     if opts.ablation:
-        ab_specs = _ablation_specs(specs, explicit=opts.policies is not None, notes=notes)
+        ab_specs = ablation_specs(specs, explicit=opts.policies is not None, notes=notes)
     com_warning = None
     if opts.com_offset is not None and any(c != 0 for c in opts.com_offset):
         com_warning = com_offset_ignored_note(tuple(opts.com_offset))
@@ -569,9 +489,9 @@ def main(argv: list[str] | None = None) -> dict:
             notes.append("warning: " + com_warning)
     for n in notes:
         print(n, flush=True)
-    frontier_specs = _frontier_specs(opts, base_kwargs) if opts.frontier else []
+    frontier_jobs = frontier_specs(opts, base_kwargs) if opts.frontier else []
     out = ensure_writable(opts.out, "--out")  # before any episode: a bad folder fails now
-    check_outputs(out, _output_names(opts, specs))
+    check_outputs(out, output_names(opts, specs))
     result: dict[str, Any] = {
         "out": out,
         "files": [],
@@ -584,377 +504,20 @@ def main(argv: list[str] | None = None) -> dict:
         "notes": notes,
     }
     if opts.ablation:
-        _run_ablation(ab_specs, seeds, opts, out, result)
+        run_ablation(ab_specs, seeds, opts, out, result)
     if opts.payload_sweep:
-        _run_payload_sweep(specs, seeds, opts, out, result)
+        run_payload_sweep(specs, seeds, opts, out, result)
     if not (opts.ablation or opts.payload_sweep):
-        _run_main(specs, frontier_specs, seeds, opts, out, result, com_warning, t0)
+        _run_main(specs, frontier_jobs, seeds, opts, out, result, com_warning, t0)
     else:
         result["wall_time_s"] = time.time() - t0
-    _finish(out, _run_kinds(opts), result)
+    finish(out, run_kinds(opts), result)
     return result
 
 
 def cli(argv: list[str] | None = None) -> int:
     """The ``dualarm-benchmark`` command: :func:`main`, bad input reported as ``error: ...`` (exit code 1)."""
     return run_command(main, argv)  # Ctrl-C: what had finished is on disk (see run_kept), and said so
-
-
-# ---------------------------------------------------------------------------------------------
-# Output files: checked before the first episode, episodes kept as they finish
-# ---------------------------------------------------------------------------------------------
-def _output_names(opts, specs: list[dict]) -> list[str]:
-    """The files this run writes into ``--out``."""
-    names = []
-    if opts.ablation:
-        names += ["ablation.md", "ablation.csv", "ablation_episodes.csv", "ablation_episodes.partial.csv"]
-    if opts.payload_sweep:
-        names += ["payload.md", "payload.csv", "payload_episodes.csv", "payload_episodes.partial.csv"]
-    if not (opts.ablation or opts.payload_sweep):
-        names += ["summary.md", "summary.csv", "episodes.csv", "episodes.partial.csv"]
-        if not opts.no_plots:
-            names += ["metrics.png"] + [f"curves_{safe_name(s['name'])}.png" for s in specs]
-        if opts.frontier:
-            names += ["frontier.csv", "frontier_episodes.csv", "frontier_episodes.partial.csv", "time_jerk.md"]
-            names += [] if opts.no_plots else ["time_jerk.png"]
-    return names
-
-
-def _run_kinds(opts) -> list[str]:
-    """The kinds of run (:data:`OWNED_FILES` keys) the options ask for."""
-    kinds = (["ablation"] if opts.ablation else []) + (["payload"] if opts.payload_sweep else [])
-    return kinds or ["main"]
-
-
-def _stale_files(out: Path, kinds: list[str], written: list[Path]) -> list[Path]:
-    """Files in ``out`` that the ``kinds`` of run own and this run did not write (never a folder)."""
-    keep = {Path(p).name for p in written}
-    found = {path for kind in kinds for pattern in OWNED_FILES[kind] for path in out.glob(pattern)}
-    return sorted(path for path in found if path.name not in keep and not path.is_dir())
-
-
-def _finish(out: Path, kinds: list[str], result: dict) -> None:
-    """Remove what an earlier run of these kinds left and this one did not replace; say where it wrote."""
-    for path in _stale_files(out, kinds, result["files"]):
-        try:
-            path.unlink()
-        except OSError as exc:
-            print(f"warning: cannot remove {path}, left by an earlier run: {exc.strerror or exc}", flush=True)
-        else:
-            result["removed"].append(path)
-    if result["removed"]:
-        names = ", ".join(p.name for p in result["removed"])
-        print(f"removed {len(result['removed'])} file(s) an earlier run had left in {out}: {names}", flush=True)
-    names = ", ".join(Path(p).name for p in result["files"])
-    print(
-        f"wrote {len(result['files'])} files to {out}: {names}; "
-        f"wall time {result['wall_time_s']:.1f} s, {WALL_TIME_COVERS}",
-        flush=True,
-    )
-
-
-def check_outputs(out: Path, names: list[str]) -> None:
-    """OutputError if a file the run writes cannot be replaced: a folder stands where it goes.
-
-    (Writes are atomic renames, which replace a file or a symbolic link but never a folder; the
-    folder itself was checked by :func:`~dualarm_env.common.io.ensure_writable`.)
-    """
-    for name in names:
-        path = out / name
-        if path.is_dir() and not path.is_symlink():
-            raise OutputError(
-                f"--out {str(out)!r} cannot take the results: {str(path)!r} is a folder, "
-                f"where the benchmark writes its file {name!r}"
-            )
-
-
-def run_kept(
-    specs: list[dict], seeds: list[int], workers: int, out: Path, stem: str, fields, **kw
-) -> tuple[list[dict], dict, Path]:
-    """:func:`run_jobs`, keeping the finished episodes on disk while it runs.
-
-    After every finished chunk, ``<stem>.partial.csv`` holds every episode finished so far (the
-    ``<stem>.csv`` columns); after the run, ``<stem>.csv`` holds them all and the partial file
-    is removed. On an error or Ctrl-C the partial file stays, and a note on stderr says how many
-    episodes it holds. Returns ``(records, traces, path of <stem>.csv)``.
-    """
-    partial = out / f"{stem}.partial.csv"
-    partial.unlink(missing_ok=True)  # a previous interrupted run's: this run replaces --out's files
-    total = len(specs) * len(seeds)
-
-    def keep(records: list[dict]) -> None:
-        write_csv(partial, records, fields)
-
-    def on_disk() -> int:  # what the partial file holds (written atomically: the old rows or the new)
-        try:
-            with partial.open(newline="") as f:
-                return max(sum(1 for _ in csv.reader(f)) - 1, 0)
-        except OSError:
-            return 0
-
-    try:
-        records, traces = run_jobs(specs, seeds, workers, on_progress=keep, **kw)
-    except BaseException:
-        # counted from the file, not from a counter set after each write: a Ctrl-C between the
-        # write and the counter's update would report one chunk fewer than the file holds
-        kept = on_disk()
-        what = f"{kept} of {total} episodes had finished; they are in {partial}" if kept else "no episode had finished"
-        print(f"note: the benchmark stopped before its end: {what}", file=sys.stderr, flush=True)
-        raise
-    path = write_csv(out / f"{stem}.csv", records, fields)
-    partial.unlink(missing_ok=True)
-    return records, traces, path
-
-
-# ---------------------------------------------------------------------------------------------
-# Frontier: the scripted planners at fixed durations
-# ---------------------------------------------------------------------------------------------
-def _frontier_specs(opts, base_kwargs: dict) -> list[dict]:
-    """``<planner>@<T>s`` for every planner and duration, labelled with both (checked before running)."""
-    names = [f"{p}@{d:g}s" for p in FRONTIER_PLANNERS for d in opts.frontier_durations]
-    specs = resolve_policies(names, opts, base_kwargs)
-    for s in specs:
-        s["labels"] = {"planner": s["scripted"], "duration": s["duration"]}
-    return specs
-
-
-def _run_frontier(specs: list[dict], seeds: list[int], opts, out: Path, result: dict) -> list[dict]:
-    """The planners at every duration on the main run's seeds (frontier_episodes.csv); returns their rows."""
-    for s in specs:
-        s["payload"] = _fixed_payload(opts)
-    fields = ("policy", "planner", "duration", *EPISODE_FIELDS[1:])
-    records, _, episodes_csv = run_kept(specs, seeds, opts.workers, out, "frontier_episodes", fields, desc="frontier")
-    rows = [time_jerk_row([r for r in records if r["policy"] == s["name"]], **s["labels"]) for s in specs]
-    result["files"].append(episodes_csv)
-    result["frontier"] = rows
-    result["frontier_episodes"] = records
-    return rows
-
-
-def _write_frontier(rows: list[dict], seeds: list[int], opts, out: Path, result: dict) -> None:
-    """frontier.csv and time_jerk.md (printed): the planners' rows, then the main run's policies'."""
-    main_records = result["episodes"] or []
-    policies = list(dict.fromkeys(r["policy"] for r in main_records))
-    main_rows = [time_jerk_row([r for r in main_records if r["policy"] == p], planner=p) for p in policies]
-    text = "\n".join(
-        [
-            results_header(
-                opts,
-                seeds,
-                "; time-jerk frontier: the planners at fixed plan durations, medians over the "
-                "successful episodes (rows without a duration: the main run's policies)",
-            ),
-            "",
-            time_jerk_table(rows + main_rows),
-            "",
-        ]
-    )
-    print(text)
-    result["files"].append(write_csv(out / "frontier.csv", rows, FRONTIER_FIELDS))
-    result["files"].append(atomic_write_text(out / "time_jerk.md", text))
-
-
-# ---------------------------------------------------------------------------------------------
-# Ablation and payload sweep
-# ---------------------------------------------------------------------------------------------
-def _ablation_specs(specs: list[dict], explicit: bool, notes: list[str]) -> list[dict]:
-    """Each 12-D-capable policy in projected and free mode."""
-    out = []
-    for s in specs:
-        if s["kind"] == "scripted":
-            ok = s["scripted"] in ("joint", "random")
-        else:
-            ok = s["n_act"] == 12
-        if not ok:
-            why = (
-                f"{s['name']!r} commands a {s['n_act']}-D action ({s['env_kwargs']['action_mode']} mode); "
-                "the ablation needs a 12-D both-arm joint-rate command (joint, random, or a policy trained "
-                "in projected/free mode)"
-            )
-            if explicit:
-                raise BenchmarkError("--ablation: " + why)
-            notes.append("note: ablation skips " + why)
-            continue
-        for mode in ("projected", "free"):
-            kw = {**s["env_kwargs"], "action_mode": mode}
-            plan = "projected" if s["kind"] == "scripted" and s["scripted"] == "joint" else mode
-            out.append(
-                dict(s, key=f"{s['name']}/{mode}", env_kwargs=kw, plan_mode=plan, labels=dict(mode=mode), payload=None)
-            )
-    if not out:
-        raise BenchmarkError(
-            "--ablation: none of the policies can run with a 12-D action (use joint, random, "
-            "or a policy trained in projected/free mode)"
-        )
-    return out
-
-
-ABLATION_METRICS = tuple(
-    m for m in METRICS if m[0] in ("peak_internal_force", "mean_internal_force", "final_pos_error", "time_to_success")
-)
-
-
-def _run_ablation(specs: list[dict], seeds: list[int], opts, out: Path, result: dict) -> None:
-    for s in specs:
-        s["payload"] = _fixed_payload(opts)
-    fields = ("policy", "mode", *EPISODE_FIELDS[1:], "physics_error")
-    records, _, episodes_csv = run_kept(specs, seeds, opts.workers, out, "ablation_episodes", fields, desc="ablation")
-    rows = []
-    for s in specs:
-        recs = [r for r in records if r["policy"] == s["name"] and r["mode"] == s["labels"]["mode"]]
-        row = summarize(
-            recs,
-            policy=s["name"],
-            mode=s["labels"]["mode"],
-            projection="on" if s["labels"]["mode"] == "projected" else "off",
-        )
-        row["physics_errors"] = sum(r["physics_error"] is not None for r in recs)
-        rows.append(row)
-    lead = [("policy", "policy"), ("mode", "action mode"), ("projection", "projection")]
-    text = "\n".join(
-        [
-            results_header(
-                opts,
-                seeds,
-                "; constraint ablation: the same commands with the closed-chain projection on "
-                "(projected) and off (free)",
-            ),
-            "",
-            markdown_table(rows, lead, ABLATION_METRICS),
-            "",
-            "Physics errors (episodes truncated by a MuJoCo warning): "
-            + ", ".join(f"{r['policy']}/{r['mode']} {r['physics_errors']}" for r in rows)
-            + ".",
-            "",
-        ]
-    )
-    print(text)
-    row_fields = summary_fields([k for k, _ in lead], ABLATION_METRICS) + ["physics_errors"]
-    result["files"] += [
-        episodes_csv,
-        atomic_write_text(out / "ablation.md", text),
-        write_csv(out / "ablation.csv", rows, row_fields),
-    ]
-    result["ablation"] = rows
-    result["ablation_episodes"] = records
-
-
-def com_offset_ignored_note(offset=(0.04, 0.0, 0.0)) -> str | None:
-    """A warning if the env's ``reset(options=dict(com_offset=...))`` does not move the payload's CoM.
-
-    Checked on the simulator: after the reset the object's CoM (``data.xipos``) must sit at its
-    body position plus the rotated offset. (MuJoCo skips ``body_ipos`` for bodies compiled with
-    ``body_sameframe`` set, which an env that only writes ``body_ipos`` would miss.)
-    """
-    import mujoco
-
-    env = make_env({}, 10)
-    try:
-        env.reset(seed=0, options=dict(object_mass=0.4, com_offset=np.asarray(offset, float)))
-        u: Any = env.unwrapped
-        m, d = u.model, u.data
-        b = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "object")
-        moved = float(np.linalg.norm(d.xipos[b] - d.xpos[b]))
-    finally:
-        env.close()
-    if abs(moved - float(np.linalg.norm(offset))) < 1e-6:
-        return None
-    return (
-        f"the env ignores the CoM offset: after reset(options=dict(com_offset={list(offset)})) the object's "
-        f"centre of mass is {moved:.3g} m from its body origin, not {float(np.linalg.norm(offset)):.3g} m "
-        "(dualarm_env sets model.body_ipos, but the object body has body_sameframe set, so MuJoCo never "
-        "reads it); the CoM-offset payloads below therefore behave like the reference payload"
-    )
-
-
-def payload_conditions() -> list[dict]:
-    """The sweep's payloads; training ranges from the env defaults (see the module docstring)."""
-    d = env_defaults()
-    lo, hi = (float(v) for v in d["object_mass_range"])
-    mid = 0.5 * (lo + hi)
-    zero = (0.0, 0.0, 0.0)
-    conds = [dict(label="reference", mass=mid, com_offset=zero)]
-    conds += [dict(label=f"mass {m:g} kg", mass=m, com_offset=zero) for m in (0.2, 0.6, 0.8)]
-    conds += [
-        dict(label=f"CoM ({c[0]:g}, {c[1]:g}, {c[2]:g}) m", mass=mid, com_offset=c)
-        for c in ((0.04, 0.0, 0.0), (0.0, 0.04, 0.0))
-    ]
-    return conds
-
-
-PAYLOAD_METRICS = tuple(
-    m for m in METRICS if m[0] in ("final_pos_error", "final_rot_error", "time_to_success", "peak_internal_force")
-)
-
-
-def _run_payload_sweep(specs: list[dict], seeds: list[int], opts, out: Path, result: dict) -> None:
-    conds = payload_conditions()
-    com_warning = com_offset_ignored_note()
-    if com_warning:
-        result["notes"].append("warning: " + com_warning)
-        print("warning: " + com_warning, flush=True)
-    jobs = []
-    for s in specs:
-        for c in conds:
-            jobs.append(
-                {
-                    **s,
-                    "key": f"{s['name']}/{c['label']}",
-                    "payload": {"mass": c["mass"], "com_offset": c["com_offset"]},
-                    "labels": {"payload": c["label"]},
-                }
-            )
-    fields = ("policy", "payload", *EPISODE_FIELDS[1:])
-    records, _, episodes_csv = run_kept(
-        jobs, seeds, opts.workers, out, "payload_episodes", fields, desc="payload sweep"
-    )
-    rows = []
-    for j in jobs:
-        recs = [r for r in records if r["policy"] == j["name"] and r["payload"] == j["labels"]["payload"]]
-        tr = j["train_ranges"]
-        mass, com = j["payload"]["mass"], np.asarray(j["payload"]["com_offset"])
-        lo, hi = tr["object_mass_range"]
-        inside = lo <= mass <= hi and bool(np.all(np.abs(com) <= tr["com_offset_range"]))
-        rows.append(
-            summarize(
-                recs,
-                policy=j["name"],
-                payload=j["labels"]["payload"],
-                mass=mass,
-                com_offset=tuple(float(x) for x in com),
-                in_training_range=inside,
-            )
-        )
-    lead = [
-        ("policy", "policy"),
-        ("payload", "payload"),
-        ("mass", "mass [kg]"),
-        ("com_offset", "CoM offset [m]"),
-        ("in_training_range", "in training range"),
-    ]
-    d = env_defaults()
-    text = "\n".join(
-        [
-            results_header(
-                opts,
-                seeds,
-                payload=f"payload sweep (training ranges: mass U{tuple(d['object_mass_range'])} kg, "
-                f"CoM offset U(+-{d['com_offset_range']})^3 m; every payload gets the same start/goal poses)",
-            ),
-            "",
-            *([f"**Warning**: {com_warning}", ""] if com_warning else []),
-            markdown_table(rows, lead, PAYLOAD_METRICS),
-            "",
-        ]
-    )
-    print(text)
-    result["files"] += [
-        episodes_csv,
-        atomic_write_text(out / "payload.md", text),
-        write_csv(out / "payload.csv", rows, summary_fields([k for k, _ in lead], PAYLOAD_METRICS)),
-    ]
-    result["payload"] = rows
-    result["payload_episodes"] = records
 
 
 if __name__ == "__main__":

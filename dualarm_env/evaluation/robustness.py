@@ -70,7 +70,8 @@ from dualarm_env.common.cli import run_command
 from dualarm_env.common.config import load_env_config
 from dualarm_env.common.io import atomic_write_text, ensure_writable
 from dualarm_env.envs.carry.params import PARAM_NAMES
-from dualarm_env.evaluation.benchmark import SEED_BASE, check_outputs, results_header, run_kept
+from dualarm_env.evaluation.bench_output import check_outputs, results_header, run_kept
+from dualarm_env.evaluation.benchmark import SEED_BASE
 from dualarm_env.evaluation.episodes import BenchmarkError, env_defaults, resolve_policies
 from dualarm_env.evaluation.report import (
     EPISODE_FIELDS,
