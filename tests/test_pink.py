@@ -20,6 +20,7 @@ from stable_baselines3.common.distributions import SquashedDiagGaussianDistribut
 from dualarm_env import pink as P  # noqa: E402
 from dualarm_env import train as T  # noqa: E402
 from dualarm_env.exceptions import ConfigError  # noqa: E402
+from dualarm_env.learning import models as M  # noqa: E402
 
 
 def spectral_slope(x: np.ndarray, seg: int = 500) -> float:
@@ -121,10 +122,10 @@ def test_td3_gets_the_packages_additive_pink_noise():
     class Space:
         action_space = type("B", (), {"shape": (6,)})()
 
-    noise = T._action_noise(cfg, Space())
+    noise = M.action_noise(cfg, Space())
     assert isinstance(noise, PinkActionNoise) and np.allclose(noise.sigma, 0.3) and noise()[0].shape == ()
     assert noise.gen.time_steps == 80 and noise().shape == (6,)
-    assert T._action_noise({**cfg, "algo": "sac"}, Space()) is None  # SAC's pink is its sampling, not added
+    assert M.action_noise({**cfg, "algo": "sac"}, Space()) is None  # SAC's pink is its sampling, not added
 
 
 # ------------------------------------------------------------------------------ config, zoo

@@ -29,6 +29,7 @@ from dualarm_env.layout import OBS  # noqa: E402
 from dualarm_env import exceptions  # noqa: E402
 from dualarm_env import learned as L  # noqa: E402
 from dualarm_env import train as T  # noqa: E402
+from dualarm_env.learning import models as M  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -403,7 +404,7 @@ def test_bad_input_fails_before_any_env_is_built(tmp_path, monkeypatch):
     def no_envs(*a, **k):
         raise AssertionError("an env was built")
 
-    monkeypatch.setattr(T, "build_envs", no_envs)
+    monkeypatch.setattr(M, "build_envs", no_envs)
     base = ["--run-dir", str(tmp_path), "--no-progress", "--total-timesteps", "10"]
     cases = [
         (["--algo", "sac", "--hyperparams", "learning_rate=-1"], "learning_rate=-1"),

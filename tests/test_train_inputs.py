@@ -17,6 +17,7 @@ pytest.importorskip("stable_baselines3")
 from dualarm_env import train as T  # noqa: E402
 from dualarm_env import train_config as TC  # noqa: E402
 from dualarm_env.exceptions import ConfigError, OutputError  # noqa: E402
+from dualarm_env.learning import models as M  # noqa: E402
 from dualarm_env.learning import run_folder as RF  # noqa: E402
 
 ENV = "DualArmCarry-v0"
@@ -28,7 +29,7 @@ def no_envs(monkeypatch):
     def build_envs(*a, **k):
         raise AssertionError("an env was built")
 
-    monkeypatch.setattr(T, "build_envs", build_envs)
+    monkeypatch.setattr(M, "build_envs", build_envs)
 
 
 def cfg_file(tmp_path, entry, name="cfg.yaml"):

@@ -23,6 +23,8 @@ from stable_baselines3 import PPO  # noqa: E402
 from dualarm_env import learned as L  # noqa: E402
 from dualarm_env import train as T  # noqa: E402
 from dualarm_env import train_config as TC  # noqa: E402
+from dualarm_env.learning import folder_size as FS  # noqa: E402
+from dualarm_env.learning import models as M  # noqa: E402
 from dualarm_env.learning import run_folder as RF  # noqa: E402
 
 SMALL = ["--hyperparams", "max_episode_steps=50", "--hyperparams", "policy_kwargs.net_arch=[64, 64]", "--no-progress"]
@@ -105,7 +107,7 @@ def test_the_forecast_counts_a_checkpoint_per_multiple_passed_and_the_last_save(
     cfg = RF.resume_config(T.parse_args(["--resume", str(tiny[0])]))[0]  # rollouts of 8, checkpoint_freq 50
 
     def saves(asked, start=0, **kw):
-        return T._checkpoints_ahead({**cfg, **kw}, TC.timestep_plan({**cfg, "n_timesteps": asked, **kw}, start))
+        return FS.checkpoints_ahead({**cfg, **kw}, TC.timestep_plan({**cfg, "n_timesteps": asked, **kw}, start))
 
     assert saves(100) == 2  # 56 (the first rollout end past 50) and 104 (past 100, also the last save)
     assert saves(130) == 3  # 56, 104 and the last save at 136
@@ -210,11 +212,11 @@ def test_after_a_resume_the_new_save_takes_the_buffer_over(run):
 def test_the_replay_buffer_estimate_is_the_size_of_the_file_sb3_writes(tiny, tmp_path):
     # the estimate is taken on a fresh model, before any transition; the file is the trained run's
     cfg = RF.resume_config(T.parse_args(["--resume", str(tiny[0])]))[0]
-    model, env, eval_env = T._new_model(cfg, tmp_path)
+    model, env, eval_env = M.new_model(cfg, tmp_path)
     try:
         estimate, model_estimate = T.replay_buffer_file_bytes(model), T.model_file_bytes(model)
     finally:
-        T._close(env, eval_env)
+        M.close_envs(env, eval_env)
     actual = (tiny[0] / "replay_buffer.pkl").stat().st_size
     assert abs(estimate - actual) <= 0.001 * actual, (estimate, actual)  # stated tolerance: 0.1 %
     trained = (tiny[0] / "model.zip").stat().st_size  # with Adam's moments, which the fresh model lacks

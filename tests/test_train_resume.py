@@ -25,6 +25,7 @@ pytest.importorskip("stable_baselines3")
 
 from dualarm_env import learned as L  # noqa: E402
 from dualarm_env import train as T  # noqa: E402
+from dualarm_env.learning import models as M  # noqa: E402
 from dualarm_env.learning import run_folder as RF  # noqa: E402
 
 SMALL = ["--hyperparams", "max_episode_steps=50", "--hyperparams", "policy_kwargs.net_arch=[64, 64]", "--no-progress"]
@@ -84,7 +85,7 @@ def test_resume_continues_the_saved_weights_and_optimiser_state(run):
     # the model --resume hands to model.learn, before any new update, against the zip read directly
     saved, data = zip_state(run / "model.zip")
     cfg, run_dir = RF.resume_config(T.parse_args(["--resume", str(run), "--no-progress"]))
-    model, env, eval_env = T._resumed_model(cfg, run_dir, "test")
+    model, env, eval_env = M.resumed_model(cfg, run_dir, "test")
     try:
         assert model.num_timesteps == data["num_timesteps"] == 200
         assert model._n_updates == data["_n_updates"] > 0 and model._episode_num == data["_episode_num"] > 0
@@ -96,7 +97,7 @@ def test_resume_continues_the_saved_weights_and_optimiser_state(run):
         assert torch.equal(model.log_ent_coef.detach(), saved["pytorch_variables"]["log_ent_coef"])
         assert model.replay_buffer.size() == 200  # the buffer too, one transition per timestep
     finally:
-        T._close(env, eval_env)
+        M.close_envs(env, eval_env)
 
 
 def test_training_after_a_resume_goes_on_from_the_saved_state(run):

@@ -38,6 +38,7 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = [
     "CHECKPOINT_NAME",
     "MANIFEST_FORMAT",
+    "REPLAY_BUFFER",
     "adopt_save",
     "companions",
     "copy_save",
@@ -54,6 +55,8 @@ __all__ = [
 ]
 
 #: A checkpoint's file name, ``<prefix>_<N>_steps.zip`` (what SB3's CheckpointCallback writes).
+#: The run folder's one replay buffer file, rewritten by every save (SAC/TD3).
+REPLAY_BUFFER = "replay_buffer.pkl"
 CHECKPOINT_NAME = re.compile(r"(.*)_(\d+)_steps\.zip")
 MANIFEST_FORMAT = "dualarm-train save 1"
 
@@ -80,7 +83,7 @@ def companions(model_path: Path) -> tuple[Path, Path]:
         prefix, steps = m.groups()
         d = model_path.parent
         return d / f"{prefix}_replay_buffer_{steps}_steps.pkl", d / f"{prefix}_vecnormalize_{steps}_steps.pkl"
-    return model_path.with_name("replay_buffer.pkl"), model_path.with_name("vecnormalize.pkl")
+    return model_path.with_name(REPLAY_BUFFER), model_path.with_name("vecnormalize.pkl")
 
 
 def manifest_path(model_path: Path) -> Path:
