@@ -135,22 +135,11 @@ def test_the_private_check_sees_a_read():
     ]
 
 
-#: The files still over the size the house allows (600 lines), at their size now: a ceiling each
-#: may only shrink to, until it is split; every other file stays at or under 600.
-OVERSIZE = {
-    "learning/train.py": 967,
-    "evaluation/benchmark.py": 961,
-    "analysis/paper.py": 737,
-}
-
-
-def test_file_sizes_only_shrink():
+def test_no_file_over_600_lines():
     for path in PKG.rglob("*.py"):
         rel = str(path.relative_to(PKG))
         n = len(path.read_text().splitlines())
-        limit = OVERSIZE.get(rel, 600)
-        assert n <= limit, f"{rel}: {n} lines, over {limit} (split it; the house limit is 600)"
-
+        assert n <= 600, f"{rel}: {n} lines, over the house limit of 600 (split it)"
 
 #: Functions allowed over 80 lines besides the compiled kernels (``@jit``), with the reason.
 LONG_FUNCTIONS = {

@@ -8,7 +8,7 @@ quantity computes (:mod:`dualarm_env.control.projection` for the projection; the
 ``grasp_wrenches``, ``internal_force``, ``grasp_error`` for the measurements); the tests hold the
 two to 1e-9. Without numba these functions run as plain Python: correct, but slow.
 
-(Over 600 lines and two functions over 80 on purpose: compiled loops, fenced by the complete
+(Two functions over 80 lines on purpose: compiled loops, fenced by the complete
 numpy reference in :mod:`dualarm_env.control.projection` and the tests that hold the two together.)
 
 Conventions: Jacobians are world frame, rows (v, w), linear rows at the tool point; rotation
