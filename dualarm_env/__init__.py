@@ -2,7 +2,9 @@
 
 ``import dualarm_env`` registers ``DualArmCarry-v0`` and the rest of the task suite
 (:data:`TASK_SUITE`: ``DualArmCarryHard-v0``, ``DualArmCarryHeavy-v0``, ``DualArmCarryMovingGoal-v0``,
-``DualArmCarryWaypoints-v0``, ``DualArmCarryObstacle-v0``, ``DualArmCarryDisturbance-v0``); ``gymnasium.make("dualarm_env:DualArmCarry-v0")`` works without the import.
+``DualArmCarryWaypoints-v0``, ``DualArmCarryObstacle-v0``, ``DualArmCarryDisturbance-v0``) and
+``DualArmCarryPrimitive-v0`` (the carry as one choice of a movement primitive's parameters,
+:mod:`dualarm_env.envs.carry.primitive`); ``gymnasium.make("dualarm_env:DualArmCarry-v0")`` works without the import.
 
 Layers, each importing only the ones below it (a test checks): ``sweep`` > ``evaluation``,
 ``datasets`` > ``learning`` > ``views``, ``analysis`` > ``envs`` (``envs.carry``) > ``planning``,
@@ -46,6 +48,8 @@ for _id, _t in TASK_SUITE.items():
             additional_wrappers=(WrapperSpec("sync_horizon", "dualarm_env.envs.carry.env:sync_horizon", {}),),
         )
 del _id, _t
+if "DualArmCarryPrimitive-v0" not in registry:  # the carry as one decision: a movement primitive's parameters
+    register(id="DualArmCarryPrimitive-v0", entry_point="dualarm_env.envs.carry.primitive:DualArmCarryPrimitiveEnv")
 
 
 def __getattr__(name):

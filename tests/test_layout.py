@@ -141,6 +141,7 @@ def test_no_file_over_600_lines():
         n = len(path.read_text().splitlines())
         assert n <= 600, f"{rel}: {n} lines, over the house limit of 600 (split it)"
 
+
 #: Functions allowed over 80 lines besides the compiled kernels (``@jit``), with the reason.
 LONG_FUNCTIONS = {
     # a copy of SB3's SAC.train with the CAPS terms added; a test diffs it against the installed one

@@ -140,7 +140,7 @@ MODULES: dict[str, Module] = {
         (),
     ),
     "metrics": Module(
-        "dualarm_env/evaluation/metrics.py", ("tests/test_metrics.py", "tests/test_mutation_metrics.py"), ()
+        "dualarm_env/common/metrics.py", ("tests/test_metrics.py", "tests/test_mutation_metrics.py"), ()
     ),
     # the benchmark's counting: an episode -> its record (success, grasp break, ...), records ->
     # the summary row (counts, rate, Wilson interval, means)

@@ -70,7 +70,7 @@ Per-episode record (``episodes.csv``; an empty field means "undefined", never Na
 | peak_joint_acceleration | [rad/s^2] ``metrics.peak_joint_acceleration`` of qd, the simulated joint velocities (``data.qvel[:12]``, both arms): max over steps k and joints j of abs(qd[k+1, j] - qd[k, j]) / dt |
 | first_step_acceleration | [rad/s^2] ``metrics.first_step_acceleration``: max over joints of abs(qd[1] - qd[0]) / dt (reset to first step) |
 | object_ldlj | ``metrics.log_dimensionless_jerk`` of the object's path ``obs[OBS["object_pos"]]``; empty if still |
-| action_change | :func:`dualarm_env.evaluation.metrics.mean_squared_action_change` of the actions; empty for one step |
+| action_change | :func:`dualarm_env.common.metrics.mean_squared_action_change` of the actions; empty for one step |
 | path_length | [m] length of the object's sampled position path |
 | path_ratio | path_length / straight-line distance from the start to the goal position |
 | joint_energy | [rad^2/s] sum over steps of abs(qd)^2 dt, the same qd |

@@ -14,7 +14,6 @@ import multiprocessing
 import os
 import re
 import signal
-import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -23,9 +22,18 @@ import gymnasium as gym
 import numpy as np
 
 from dualarm_env.common.config import load_env_config
+from dualarm_env.common.metrics import (
+    first_step_acceleration,
+    jerk_ratio,
+    log_dimensionless_jerk,
+    mean_squared_action_change,
+    peak_joint_acceleration,
+    rms_joint_jerk,
+)
 from dualarm_env.control.modes import ACTION_MODES
 from dualarm_env.envs.carry.layout import OBS
 from dualarm_env.envs.carry.params import PARAM_NAMES, EnvParams
+from dualarm_env.envs.carry.primitive import ACTION_SIZE, PRIMITIVE_ARGS, PRIMITIVE_ID, primitive_policy
 from dualarm_env.envs.carry.ruckig_carry import RuckigCarryPolicy
 from dualarm_env.envs.carry.scripted import (
     QuinticCartesianPolicy,
@@ -34,14 +42,7 @@ from dualarm_env.envs.carry.scripted import (
     ViaPointCartesianPolicy,
 )
 from dualarm_env.envs.suite import TASK_SUITE
-from dualarm_env.evaluation.metrics import (
-    first_step_acceleration,
-    jerk_ratio,
-    log_dimensionless_jerk,
-    mean_squared_action_change,
-    peak_joint_acceleration,
-    rms_joint_jerk,
-)
+from dualarm_env.evaluation.progress import progress_bar
 from dualarm_env.evaluation.task_choice import ENV_ID, bench_env_id
 from dualarm_env.exceptions import DualArmError, InvalidInput
 from dualarm_env.learning import loading as learned
@@ -109,7 +110,8 @@ def build_policy(spec: dict):
         import torch
 
         torch.set_num_threads(1)
-        return env, learned.load_policy(spec["model"])
+        loaded = learned.load_policy(spec["model"])
+        return env, loaded if spec.get("primitive") is None else primitive_policy(env, loaded, **spec["primitive"])
     cls = SCRIPTED[spec["scripted"]][0]
     if cls is RandomPolicy:
         return env, None
@@ -149,7 +151,7 @@ def _defined(fn, *args) -> float | None:
 
 
 def _smoothness(q: np.ndarray, qd: np.ndarray, p: np.ndarray, actions: np.ndarray, dt: float) -> dict:
-    """The record's :mod:`dualarm_env.evaluation.metrics` entries (joints q [rad], qd [rad/s], object path p [m])."""
+    """The record's :mod:`dualarm_env.common.metrics` entries (joints q [rad], qd [rad/s], object path p [m])."""
     return dict(
         rms_joint_jerk=_defined(rms_joint_jerk, q, dt),
         jerk_ratio=_defined(jerk_ratio, q, dt),
@@ -350,47 +352,6 @@ def run_jobs(
     return records, traces
 
 
-class _NoBar:
-    def update(self, n):
-        pass
-
-    def close(self):
-        pass
-
-
-class _Bar:
-    """A tqdm bar over the episodes, redrawn after every finished chunk, whose 100% line is written once.
-
-    tqdm draws the bar on an update and again when closed; on a terminal the second drawing
-    overwrites the first, in a log both stay. So the update that completes the total only
-    counts, and :meth:`close` draws the final line (with the run's overall rate).
-    """
-
-    def __init__(self, total: int, desc: str):
-        from tqdm import tqdm
-
-        self.bar = tqdm(
-            total=total, desc=desc, unit="ep", file=sys.stderr, dynamic_ncols=True, mininterval=0, miniters=1
-        )
-
-    def update(self, n: int) -> None:
-        if self.bar.total is not None and self.bar.n + n >= self.bar.total:
-            self.bar.n += n  # counted, not drawn: close() draws it
-        else:
-            self.bar.update(n)
-
-    def close(self) -> None:
-        self.bar.close()
-
-
-def progress_bar(total: int, desc: str) -> _Bar | _NoBar:
-    try:
-        import tqdm  # noqa: F401
-    except ImportError:
-        return _NoBar()
-    return _Bar(total, desc)
-
-
 # ---------------------------------------------------------------------------------------------
 # Resolving policy names into specs (main process; everything is checked here)
 # ---------------------------------------------------------------------------------------------
@@ -433,9 +394,16 @@ def _training_env_kwargs(name: str, cfg: dict, opts: argparse.Namespace) -> tupl
 
 
 def _check_spaces(
-    name: str, zip_path: Path, loaded: learned.LoadedPolicy, env_kwargs: dict, time_limit: int, env_id: str
+    name: str,
+    zip_path: Path,
+    loaded: learned.LoadedPolicy,
+    env_kwargs: dict,
+    time_limit: int,
+    env_id: str,
+    primitive: bool = False,
 ) -> int:
-    """Build the policy's env once: its spaces must match the model's; returns the action size."""
+    """Build the policy's env once: its spaces must match the model's (a primitive's action: its
+    parameters); returns the env's action size."""
     try:
         env = make_env(env_kwargs, time_limit, env_id)
     except (InvalidInput, TypeError, ValueError) as exc:
@@ -444,7 +412,7 @@ def _check_spaces(
         m = loaded.model
         for what, ms, es in (
             ("observation", m.observation_space, env.observation_space),
-            ("action", m.action_space, env.action_space),
+            ("action", m.action_space, gym.spaces.Box(-1, 1, (ACTION_SIZE,)) if primitive else env.action_space),
         ):
             if getattr(ms, "shape", None) != es.shape:
                 raise BenchmarkError(
@@ -479,11 +447,15 @@ def _learned_spec(name: str, path: Path, opts: argparse.Namespace, base_kwargs: 
     cfg = loaded.config or {}
     env_id = bench_env_id(opts)
     trained_on = cfg.get("env_id", ENV_ID)
-    if trained_on not in TASK_SUITE:
+    if trained_on not in (*TASK_SUITE, PRIMITIVE_ID):
         raise BenchmarkError(
             f"policy {name!r} was trained on {trained_on!r}, not a task of the suite ({', '.join(TASK_SUITE)})"
         )
     train_kwargs, horizon = _training_env_kwargs(name, cfg, opts)
+    # a movement primitive's model acts once per carry, through its primitive, in object mode
+    primitive = {k: train_kwargs.pop(k) for k in PRIMITIVE_ARGS if k in train_kwargs}
+    if trained_on == PRIMITIVE_ID:
+        horizon, train_kwargs["action_mode"] = None, "object"
     defaults = env_defaults()
     train_ranges = {
         "object_mass_range": tuple(train_kwargs.get("object_mass_range", defaults["object_mass_range"])),
@@ -494,7 +466,7 @@ def _learned_spec(name: str, path: Path, opts: argparse.Namespace, base_kwargs: 
     if trained_on != env_id:  # another task of the suite: its own horizon (the spaces must match)
         horizon = TASK_SUITE[env_id].max_episode_steps
     time_limit = int(horizon or defaults["max_episode_steps"])
-    n_act = _check_spaces(name, zip_path, loaded, env_kwargs, time_limit, env_id)
+    n_act = _check_spaces(name, zip_path, loaded, env_kwargs, time_limit, env_id, trained_on == PRIMITIVE_ID)
     return {
         "name": name,
         "env_id": env_id,
@@ -505,6 +477,7 @@ def _learned_spec(name: str, path: Path, opts: argparse.Namespace, base_kwargs: 
         "plan_mode": env_kwargs["action_mode"],
         "train_ranges": train_ranges,
         "n_act": n_act,
+        "primitive": primitive if trained_on == PRIMITIVE_ID else None,
     }
 
 

@@ -12,7 +12,7 @@ policy whose spaces do not fit a task (the tasks with observation entries of the
 out of that task and listed under the table.
 
 The jerk ratio's minimum-jerk bound is the direct move from the start to where the episode ends
-(:func:`dualarm_env.evaluation.metrics.jerk_ratio`); on the tasks whose goal moves or steps through
+(:func:`dualarm_env.common.metrics.jerk_ratio`); on the tasks whose goal moves or steps through
 waypoints the best possible ratio is therefore above 1, and ratios compare policies within a task only.
 """
 

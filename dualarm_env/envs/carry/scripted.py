@@ -172,7 +172,7 @@ class QuinticJointPolicy(_ScriptedPolicy):
 class QuinticCartesianPolicy(_ScriptedPolicy):
     """Quintic Cartesian carry of the object's pose (see module docstring). Modes: ``object``, ``master``."""
 
-    supported_modes = ("object", "master")
+    supported_modes: tuple[str, ...] = ("object", "master")
 
     def __init__(
         self,
@@ -207,9 +207,13 @@ class QuinticCartesianPolicy(_ScriptedPolicy):
         )
         return dict(T=T, interp=interp)
 
+    def _time_scaling(self, plan, t: float) -> tuple[float, float, float]:
+        """The path parameter ``(s, ds/dt, d2s/dt2)`` at ``t`` [s] in ``[0, T]``: the quintic."""
+        return quintic_time_scaling(plan["T"], t)
+
     def _object_twist(self, obs, plan, t) -> np.ndarray:
         t = min(max(t, 0.0), plan["T"])
-        s, sd, sdd = quintic_time_scaling(plan["T"], t)
+        s, sd, sdd = self._time_scaling(plan, t)
         ref = plan["interp"](s, sd, sdd)
         p, q = obs[OBS["object_pos"]], _unit(obs[OBS["object_quat"]])
         rot_err = quat_log(quat_mul(ref.quat, quat_conj(q)))  # world-frame rotation vector
