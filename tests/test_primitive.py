@@ -145,6 +145,19 @@ def test_the_episodic_env_passes_gymnasiums_checker_and_is_registered():
         DualArmCarryPrimitiveEnv(action_mode="master")
     with pytest.raises(InvalidInput, match="time_weight"):
         DualArmCarryPrimitiveEnv(time_weight=-1)
+    with pytest.raises(InvalidInput, match="carry_id must be one of"):
+        DualArmCarryPrimitiveEnv(carry_id="DualArmCarryObstacle-v0")
+
+
+def test_the_primitive_wraps_another_carry_task_of_the_suite():
+    env = DualArmCarryPrimitiveEnv(carry_id="DualArmCarryHeavy-v0")
+    assert env.carry.unwrapped.spec.id == "DualArmCarryHeavy-v0"
+    heavy = gym.make("DualArmCarryHeavy-v0", action_mode="object")
+    obs, _ = env.reset(seed=1_000_004)
+    ref, _ = heavy.reset(seed=1_000_004)
+    np.testing.assert_array_equal(obs, ref)  # the heavy task's start, goal and payload
+    heavy.close()
+    env.close()
 
 
 def test_one_step_is_the_carry_the_benchmark_would_run_and_its_reward_is_documented():

@@ -32,8 +32,10 @@ every step): the carry's RMS joint jerk over that of the minimum-jerk move betwe
 angles in the same time, so a slow settle after T costs too. ``info``: ``is_success``,
 ``time_to_success`` [s] (None without success), ``jerk_ratio`` (None below 4 samples),
 ``duration`` T [s], ``law_jerk_ratio`` (the command's: the law's RMS jerk over the minimum-jerk
-law's), ``steps``, ``grasp_broken``, ``pos_error`` [m]. The env keyword arguments other than the primitive's go to ``DualArmCarry-v0``
-(its ``action_mode`` must be ``object``).
+law's), ``steps``, ``grasp_broken``, ``pos_error`` [m]. ``carry_id`` (default ``DualArmCarry-v0``)
+is the carry task to wrap, any task of the suite with the carry's observation
+(``DualArmCarryHard-v0``, ``DualArmCarryHeavy-v0``, ``DualArmCarryDisturbance-v0``); the other
+keyword arguments go to it (its ``action_mode`` must be ``object``).
 
 At evaluation, :func:`primitive_policy` turns a trained model into a per-step policy of the
 ordinary ``DualArmCarry-v0`` (``object`` mode): the benchmark's episodes then measure it like any
@@ -55,6 +57,7 @@ from dualarm_env.planning.primitive import SplineTimeLaw
 
 __all__ = [
     "ACTION_SIZE",
+    "CARRY_IDS",
     "PRIMITIVE_ARGS",
     "PRIMITIVE_ID",
     "DualArmCarryPrimitiveEnv",
@@ -69,7 +72,9 @@ ACTION_SIZE = 4
 PRIMITIVE_ID = "DualArmCarryPrimitive-v0"
 #: The episodic env's own arguments (the rest go to the carry env); what a trained model's
 #: per-step policy needs of them: :func:`primitive_policy`'s keywords.
-PRIMITIVE_ARGS = ("time_weight", "jerk_weight", "pose_gain", "t_min", "t_max")
+PRIMITIVE_ARGS = ("time_weight", "jerk_weight", "pose_gain", "t_min", "t_max", "carry_id")
+#: The carry tasks the primitive can wrap: those whose observation is the carry's.
+CARRY_IDS = ("DualArmCarry-v0", "DualArmCarryHard-v0", "DualArmCarryHeavy-v0", "DualArmCarryDisturbance-v0")
 T_MIN, T_MAX = 0.4, 2.5  # [s]
 
 
@@ -132,6 +137,7 @@ class DualArmCarryPrimitiveEnv(gym.Env):
         pose_gain: float = 5.0,
         t_min: float = T_MIN,
         t_max: float = T_MAX,
+        carry_id: str = "DualArmCarry-v0",
         **env_kwargs: Any,
     ):
         for name, v in (("time_weight", time_weight), ("jerk_weight", jerk_weight), ("pose_gain", pose_gain)):
@@ -145,7 +151,9 @@ class DualArmCarryPrimitiveEnv(gym.Env):
             )
         self.time_weight, self.jerk_weight = float(time_weight), float(jerk_weight)
         self.t_min, self.t_max = float(t_min), float(t_max)
-        self.carry = gym.make("DualArmCarry-v0", **env_kwargs)
+        if carry_id not in CARRY_IDS:
+            raise InvalidInput(f"carry_id must be one of {', '.join(CARRY_IDS)}, got {carry_id!r}")
+        self.carry = gym.make(carry_id, **env_kwargs)
         self.observation_space = self.carry.observation_space
         self.action_space = gym.spaces.Box(-1.0, 1.0, (ACTION_SIZE,), np.float32)
         self._primitive: tuple[float, SplineTimeLaw] | None = None
