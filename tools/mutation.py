@@ -139,9 +139,7 @@ MODULES: dict[str, Module] = {
         ("tests/test_projection.py", "tests/test_kernels.py", "tests/test_mutation_projection.py"),
         (),
     ),
-    "metrics": Module(
-        "dualarm_env/common/metrics.py", ("tests/test_metrics.py", "tests/test_mutation_metrics.py"), ()
-    ),
+    "metrics": Module("dualarm_env/common/metrics.py", ("tests/test_metrics.py", "tests/test_mutation_metrics.py"), ()),
     # the benchmark's counting: an episode -> its record (success, grasp break, ...), records ->
     # the summary row (counts, rate, Wilson interval, means)
     "benchmark": Module(

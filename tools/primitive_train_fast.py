@@ -93,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
         last = r["last"]
         print(
             f"| {r['run']} | {_at(r['at99'])} | {_at(r['every'])} | {last['successes']}/{last['episodes']}, "
-            f"{last['time']}, {last['ratio']:.3g} |"
+            f"{last['time']:.3g}, {last['ratio']:.3g} |"
         )
     return 0
 
