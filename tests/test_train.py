@@ -331,11 +331,14 @@ def write_cfg(tmp_path, entry, env_id="DualArmCarry-v0"):
 @pytest.mark.parametrize("name", available("train"))
 def test_shipped_configs_validate(name):
     algo = name.split("_")[0]
-    cfg = T.load_config(name, algo)
-    assert cfg == T.load_config(CONFIG_DIR / f"{name}.yaml", algo)  # by name or by path
-    kw = T.build_hyperparams(algo, cfg["hyperparams"])
-    assert kw["policy_kwargs"]["activation_fn"].__module__.startswith("torch.nn")
-    assert cfg["n_timesteps"] > 0
+    ids = [k for k in yaml.safe_load((CONFIG_DIR / f"{name}.yaml").read_text()) if not k.startswith("_")]
+    assert ids, f"{name} has no env id"
+    for env_id in ids:  # every entry: DualArmCarry-v0, the suite's tasks, DualArmCarryPrimitive-v0
+        cfg = T.load_config(name, algo, env_id=env_id)
+        assert cfg == T.load_config(CONFIG_DIR / f"{name}.yaml", algo, env_id=env_id)  # by name or by path
+        kw = T.build_hyperparams(algo, cfg["hyperparams"])
+        assert kw["policy_kwargs"]["activation_fn"].__module__.startswith("torch.nn")
+        assert cfg["n_timesteps"] > 0
 
 
 def test_nosmooth_config_is_sac_without_the_smoothness_terms():

@@ -90,10 +90,17 @@ def _zoo_noise(name: str, algo: str) -> str | None:
     return load_config(name, algo, ENV_ID)["noise_type"]
 
 
+def _trains_the_carry(name: str) -> bool:
+    """Whether a shipped config has an entry for ``DualArmCarry-v0`` (``ppo_primitive`` trains only
+    ``DualArmCarryPrimitive-v0``)."""
+    data = yaml.safe_load(resolve(name, "train").read_text())
+    return isinstance(data, dict) and ENV_ID in data
+
+
 def exportable() -> list[str]:
-    """The shipped training configs that have a zoo file: those whose algorithm (:data:`ZOO_ALGOS`) and
-    exploration noise (:data:`ZOO_NOISES`) rl_zoo3 has."""
-    names = [name for name in available("train") if algo_of(name) in ZOO_ALGOS]
+    """The shipped training configs that have a zoo file: those of ``DualArmCarry-v0`` whose algorithm
+    (:data:`ZOO_ALGOS`) and exploration noise (:data:`ZOO_NOISES`) rl_zoo3 has."""
+    names = [name for name in available("train") if algo_of(name) in ZOO_ALGOS and _trains_the_carry(name)]
     return [name for name in names if _zoo_noise(name, algo_of(name)) in ZOO_NOISES]
 
 
