@@ -75,7 +75,7 @@ def test_jerk_cost_against_a_dense_quadrature():
 
 @pytest.mark.parametrize("bad", [[0.1, 0.2], [0.1, np.nan, 0.3], "abc"])
 def test_bad_control_points_are_refused(bad):
-    with pytest.raises((InvalidInput, ValueError)):
+    with pytest.raises(InvalidInput, match="3 finite numbers"):
         SplineTimeLaw(bad)
 
 
@@ -143,8 +143,11 @@ def test_the_episodic_env_passes_gymnasiums_checker_and_is_registered():
     env.close()
     with pytest.raises(InvalidInput, match="action_mode must be 'object'"):
         DualArmCarryPrimitiveEnv(action_mode="master")
-    with pytest.raises(InvalidInput, match="time_weight"):
-        DualArmCarryPrimitiveEnv(time_weight=-1)
+    for bad in (-1, "0.3", float("nan"), None):
+        with pytest.raises(InvalidInput, match="time_weight must be a finite number >= 0"):
+            DualArmCarryPrimitiveEnv(time_weight=bad)
+    with pytest.raises(InvalidInput, match="0 < t_min < t_max"):
+        DualArmCarryPrimitiveEnv(t_min=2.0, t_max=1.0)
     with pytest.raises(InvalidInput, match="carry_id must be one of"):
         DualArmCarryPrimitiveEnv(carry_id="DualArmCarryObstacle-v0")
 

@@ -42,7 +42,10 @@ class SplineTimeLaw:
     """``s(tau)`` with the free control points ``inner`` (3,) [-]; see the module docstring."""
 
     def __init__(self, inner):
-        c = np.asarray(inner, dtype=float)
+        try:
+            c = np.asarray(inner, dtype=float)
+        except (TypeError, ValueError):
+            c = np.full(0, np.nan)
         if c.shape != (3,) or not np.all(np.isfinite(c)):
             raise InvalidInput(f"inner control points: expected 3 finite numbers, got {inner!r}")
         self.inner = c

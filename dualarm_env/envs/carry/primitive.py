@@ -140,10 +140,13 @@ class DualArmCarryPrimitiveEnv(gym.Env):
         carry_id: str = "DualArmCarry-v0",
         **env_kwargs: Any,
     ):
+        def number(x) -> bool:
+            return isinstance(x, (int, float, np.number)) and not isinstance(x, bool) and bool(np.isfinite(x))
+
         for name, v in (("time_weight", time_weight), ("jerk_weight", jerk_weight), ("pose_gain", pose_gain)):
-            if not (np.isfinite(v) and v >= 0):
+            if not (number(v) and v >= 0):
                 raise InvalidInput(f"{name} must be a finite number >= 0, got {v!r}")
-        if not (np.isfinite(t_min) and np.isfinite(t_max) and 0 < t_min < t_max):
+        if not (number(t_min) and number(t_max) and 0 < t_min < t_max):
             raise InvalidInput(f"t_min, t_max: expected 0 < t_min < t_max [s], got {t_min!r}, {t_max!r}")
         if env_kwargs.setdefault("action_mode", "object") != "object":
             raise InvalidInput(
