@@ -164,3 +164,60 @@ def test_ldlj_by_hand_on_a_cubic():
     pos = np.array([[0.0], [1.0], [8.0], [27.0], [64.0]])
     assert log_dimensionless_jerk(pos, 0.1) == pytest.approx(-math.log(0.064 / 136900 * 7.2e6), rel=1e-12)
     assert log_dimensionless_jerk(pos, 0.1) == pytest.approx(-1.2137, abs=1e-4)
+
+
+def _caps_by_hand(a):
+    """The CAPS score by an explicit DFT sum (no FFT), one dimension at a time, then the mean."""
+    N, n = a.shape[0], a.shape[0] // 2
+    t = np.arange(N)
+    scores = []
+    for j in range(a.shape[1]):
+        amps = [2 / N * abs(sum(a[s, j] * np.exp(-2j * np.pi * k * s / N) for s in t)) for k in range(n)]
+        scores.append(sum(m * k / (n - 1) for k, m in enumerate(amps)) / n)
+    return float(np.mean(scores))
+
+
+def test_caps_smoothness_closed_forms_and_explicit_dft():
+    from dualarm_env.common.metrics import caps_smoothness
+
+    N, k, A = 64, 5, 0.7
+    n = N // 2
+    t = np.arange(N)
+    sine = A * np.sin(2 * np.pi * k * t / N)[:, None]
+    # a sine of amplitude A in bin k: amplitude A at that bin only, at normalised frequency k/(n-1)
+    assert caps_smoothness(sine) == pytest.approx(A * k / ((n - 1) * n), rel=1e-12)
+    assert caps_smoothness(np.full((N, 3), 0.4)) == pytest.approx(0.0, abs=1e-15)  # DC has frequency 0
+    # a higher frequency of the same amplitude scores higher; the score is the mean over dimensions
+    fast = A * np.sin(2 * np.pi * 3 * k * t / N)[:, None]
+    assert caps_smoothness(fast) == pytest.approx(3 * caps_smoothness(sine), rel=1e-12)
+    both = np.hstack([sine, fast])
+    assert caps_smoothness(both) == pytest.approx((caps_smoothness(sine) + caps_smoothness(fast)) / 2, rel=1e-12)
+    rng = np.random.default_rng(3)
+    for T in (7, 20, 33):  # odd and even lengths against an explicit DFT
+        a = rng.uniform(-1, 1, (T, 2))
+        assert caps_smoothness(a) == pytest.approx(_caps_by_hand(a), rel=1e-10)
+    with pytest.raises(InvalidInput, match="actions needs at least 4"):
+        caps_smoothness(np.zeros((3, 2)))
+
+
+def test_caps_smoothness_in_the_benchmark_record():
+    """Each benchmark record's caps_smoothness is the score of exactly the actions the env received."""
+    import gymnasium as gym
+    from dualarm_env.common.metrics import caps_smoothness
+    from dualarm_env.evaluation.episodes import run_episode
+
+    env = gym.make("DualArmCarry-v0", max_episode_steps=30)
+    sent = []
+
+    class Recorder:
+        def __init__(self):
+            self.rng = np.random.default_rng(0)
+
+        def predict(self, obs, **_):
+            a = self.rng.uniform(-1, 1, env.action_space.shape).astype(np.float32)
+            sent.append(a)
+            return a, None
+
+    record, _ = run_episode(env, Recorder(), seed=1)
+    env.close()
+    assert record["caps_smoothness"] == pytest.approx(caps_smoothness(np.array(sent)), rel=1e-12)

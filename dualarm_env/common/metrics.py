@@ -16,6 +16,7 @@ __all__ = [
     "sampled_quintic",
     "log_dimensionless_jerk",
     "mean_squared_action_change",
+    "caps_smoothness",
     "quintic_rms_jerk",
     "jerk_ratio",
     "peak_joint_acceleration",
@@ -141,6 +142,32 @@ def mean_squared_action_change(actions) -> float:
     """
     a = _samples("actions", actions, 2)
     return float(np.mean(np.sum(np.diff(a, axis=0) ** 2, axis=1)))
+
+
+def caps_smoothness(actions) -> float:
+    """The CAPS paper's FFT smoothness score of one episode's actions (Mysore et al. 2021) [-].
+
+    Per action dimension j, with N = T samples and n = N // 2 frequency bins:
+
+        M_k = (2 / N) |sum_t a[t, j] exp(-2 pi i k t / N)|,   k = 0 .. n - 1   (FFT amplitudes)
+        Sm_j = (1 / n) sum_k M_k f_k,   f_k = k / (n - 1)   (frequency normalised to [0, 1])
+
+    and the score is the mean of Sm_j over the dimensions. This is the paper's
+    ``Sm = 2 / (n f_s) sum_k M_k f_k`` as its authors' code computes it (``np.mean(amplitudes *
+    np.linspace(0, 1, n))``, so it needs no sample rate); their code scores one dimension and
+    averages the amplitudes over episodes cut to the median length, this scores every dimension
+    of one episode. Lower is smoother; a constant signal scores 0, a sine of amplitude A in bin
+    k scores A k / ((n - 1) n). In units of the action (the env's [-1, 1]), so scores compare
+    between policies of the same action mode only.
+
+    Args:
+        actions: the actions, shape (T, m), T >= 4.
+    """
+    a = _samples("actions", actions, 4)
+    N = a.shape[0]
+    n = N // 2
+    amplitudes = 2.0 / N * np.abs(np.fft.rfft(a, axis=0)[:n])
+    return float(np.mean(amplitudes * np.linspace(0.0, 1.0, n)[:, None]))
 
 
 def quintic_rms_jerk(dq, duration) -> float:

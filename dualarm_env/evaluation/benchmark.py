@@ -71,6 +71,7 @@ Per-episode record (``episodes.csv``; an empty field means "undefined", never Na
 | first_step_acceleration | [rad/s^2] ``metrics.first_step_acceleration``: max over joints of abs(qd[1] - qd[0]) / dt (reset to first step) |
 | object_ldlj | ``metrics.log_dimensionless_jerk`` of the object's path ``obs[OBS["object_pos"]]``; empty if still |
 | action_change | :func:`dualarm_env.common.metrics.mean_squared_action_change` of the actions; empty for one step |
+| caps_smoothness | :func:`dualarm_env.common.metrics.caps_smoothness`: the CAPS paper's FFT score (Mysore et al. 2021) of the actions the env received, mean over dimensions; lower is smoother; comparable within one action mode; empty below 4 steps |
 | path_length | [m] length of the object's sampled position path |
 | path_ratio | path_length / straight-line distance from the start to the goal position |
 | joint_energy | [rad^2/s] sum over steps of abs(qd)^2 dt, the same qd |

@@ -26,6 +26,7 @@ from dualarm_env.common.metrics import (
     first_step_acceleration,
     jerk_ratio,
     log_dimensionless_jerk,
+    caps_smoothness,
     mean_squared_action_change,
     peak_joint_acceleration,
     rms_joint_jerk,
@@ -159,6 +160,7 @@ def _smoothness(q: np.ndarray, qd: np.ndarray, p: np.ndarray, actions: np.ndarra
         first_step_acceleration=_defined(first_step_acceleration, qd, dt),
         object_ldlj=_defined(log_dimensionless_jerk, p, dt),
         action_change=_defined(mean_squared_action_change, actions),
+        caps_smoothness=_defined(caps_smoothness, actions),
     )
 
 
