@@ -203,6 +203,7 @@ def test_caps_smoothness_closed_forms_and_explicit_dft():
 def test_caps_smoothness_in_the_benchmark_record():
     """Each benchmark record's caps_smoothness is the score of exactly the actions the env received."""
     import gymnasium as gym
+
     from dualarm_env.common.metrics import caps_smoothness
     from dualarm_env.evaluation.episodes import run_episode
 

@@ -23,10 +23,10 @@ import numpy as np
 
 from dualarm_env.common.config import load_env_config
 from dualarm_env.common.metrics import (
+    caps_smoothness,
     first_step_acceleration,
     jerk_ratio,
     log_dimensionless_jerk,
-    caps_smoothness,
     mean_squared_action_change,
     peak_joint_acceleration,
     rms_joint_jerk,
