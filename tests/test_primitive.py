@@ -40,6 +40,11 @@ def test_every_law_starts_and_ends_at_rest_and_stays_on_the_path():
         np.testing.assert_allclose(dds, 0, atol=1e-10)
         s, _, _ = law(np.linspace(0, 1, 401))
         assert s.min() >= -1e-15 and s.max() <= 1 + 1e-15  # control points in [0, 1]: s in [0, 1]
+    # the corners of the action box: s exactly in [0, 1] (the interpolator refuses 1 + 2e-16, which
+    # rounding gave near tau = 1 with c = 1 and stopped a training on the disturbance task)
+    for c in np.array(np.meshgrid([0, 1], [0, 1], [0, 1])).reshape(3, -1).T:
+        s, _, _ = SplineTimeLaw(c)(np.linspace(0, 1, 100_001))
+        assert s.min() >= 0.0 and s.max() <= 1.0, c
 
 
 def test_derivatives_against_finite_differences_and_the_chain_rule():

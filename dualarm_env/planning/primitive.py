@@ -57,6 +57,7 @@ class SplineTimeLaw:
         tau = np.asarray(tau, dtype=float)
         t = np.clip(tau, 0.0, 1.0)
         s, ds, dds = self._s(t), self._ds(t), self._dds(t)
+        s = np.clip(s, 0.0, 1.0)  # in [0, 1] exactly (convex hull), not 1 + 2e-16 by rounding near c = 1
         return np.where(tau >= 1.0, 1.0, s), np.where(tau >= 1.0, 0.0, ds), np.where(tau >= 1.0, 0.0, dds)
 
     def at(self, T: float, t: float) -> tuple[float, float, float]:
