@@ -154,7 +154,9 @@ def test_the_episodic_env_passes_gymnasiums_checker_and_is_registered():
     with pytest.raises(InvalidInput, match="0 < t_min < t_max"):
         DualArmCarryPrimitiveEnv(t_min=2.0, t_max=1.0)
     with pytest.raises(InvalidInput, match="carry_id must be one of"):
-        DualArmCarryPrimitiveEnv(carry_id="DualArmCarryObstacle-v0")
+        DualArmCarryPrimitiveEnv(carry_id="DualArmCarryObstacle-v0")  # a detour: not a straight line
+    with pytest.raises(InvalidInput, match="carry_id must be one of"):
+        DualArmCarryPrimitiveEnv(carry_id="DualArmCarryMovingGoal-v0")  # a goal moving while the bar does
 
 
 def test_the_primitive_wraps_another_carry_task_of_the_suite():
@@ -200,6 +202,47 @@ def test_a_failed_carry_is_penalised_by_its_distance():
     assert not info["is_success"] and info["time_to_success"] is None
     assert reward == pytest.approx(-1 - min(info["pos_error"] / 0.1, 1.0))
     env.close()
+
+
+def test_on_the_waypoint_task_each_step_is_one_segment_to_the_next_waypoint():
+    """Three decisions per episode: each step carries the bar to the current waypoint and ends
+    when the goal moves on (not terminated); the third ends the episode with success. The
+    benchmark's per-step policy asks the model once per segment and runs the same carries."""
+    from dualarm_env.evaluation.episodes import run_episode
+
+    a = np.array([-0.3, *(2 * QUINTIC_INNER - 1)], np.float32)  # T = 1.03 s (t_max 2.5), the quintic law
+    env = DualArmCarryPrimitiveEnv(carry_id="DualArmCarryWaypoints-v0")
+    check_env(env, skip_render_check=True)
+    obs, _ = env.reset(seed=1_000_001)
+    goals, steps = [obs[OBS["goal_pos"]].copy()], []
+    for k in range(3):
+        nxt = obs[-8:-5].copy()  # the observed waypoint after the current one
+        obs, reward, terminated, truncated, info = env.step(a)
+        steps.append(info["steps"])
+        assert not truncated and terminated == (k == 2) and info["is_success"] == (k == 2)
+        assert info["time_to_success"] == pytest.approx(info["steps"] * env.carry.unwrapped.dt)
+        expect = 1 - 0.3 * info["time_to_success"] - 0.3 * (min(info["jerk_ratio"], 6) - 1)
+        assert reward == pytest.approx(expect, abs=1e-12)
+        if k < 2:  # the goal moved on to the waypoint the observation announced
+            np.testing.assert_array_equal(obs[OBS["goal_pos"]], nxt)
+            goals.append(obs[OBS["goal_pos"]].copy())
+    assert len({g.tobytes() for g in goals}) == 3
+    with pytest.raises(InvalidInput, match="before reset"):
+        env.step(a)
+    env.close()
+
+    carry = gym.make("DualArmCarryWaypoints-v0", action_mode="object")
+    calls = []
+
+    class Fixed:
+        def predict(self, obs, deterministic=True):
+            calls.append(obs[OBS["goal_pos"]].copy())
+            return a, None
+
+    rec, _ = run_episode(carry, primitive_policy(carry, Fixed()), 1_000_001)
+    carry.close()
+    assert rec["success"] and rec["steps"] == sum(steps)
+    assert len(calls) == 3 and all(np.array_equal(c, g) for c, g in zip(calls, goals))
 
 
 # ------------------------------------------------------------------ trained, benchmarked, timed

@@ -17,25 +17,30 @@ the quintic is c = (0.094, 0.5, 0.906)). With every control point in [0, 1], s s
 (a B-spline lies in the convex hull of its control points): the primitive never leaves the path.
 
 ``DualArmCarryPrimitive-v0`` (:class:`DualArmCarryPrimitiveEnv`) is the episodic task a learner
-is trained on (the BBRL set-up of Otto et al. 2023: one decision per episode): ``reset`` is the
-``DualArmCarry-v0`` reset (same seeds, same observation); ``step(a)`` runs the whole carry with the
-primitive ``decode(a)`` in an ``object``-mode ``DualArmCarry-v0`` until it ends (success: at rest at
-the goal; a broken grasp; a collision; the 250-step limit) and returns the last observation, the
-reward below and ``terminated=True``. Reward:
+is trained on (the BBRL set-up of Otto et al. 2023: one decision per carry): ``reset`` is the
+carry task's reset (same seeds, same observation); ``step(a)`` runs the primitive ``decode(a)`` in
+an ``object``-mode carry env until the carry ends (success: at rest at the goal; a broken grasp;
+a collision; the time limit: ``terminated=True``, the carry's time limit included, since the
+episode's decisions are over) or the observed goal changes (the waypoint task's next waypoint,
+``terminated=False``: the next step's primitive starts there, from rest), and returns the last
+observation and the reward below. Reward of a step (a segment, from its first to its last
+control step):
 
-    success:  1 - time_weight * time_to_success [s] - jerk_weight * (min(jerk_ratio, 6) - 1)
+    reached:  1 - time_weight * segment time [s] - jerk_weight * (min(jerk_ratio, 6) - 1)
     failure: -1 - min(final_pos_error / 0.1 m, 1)
 
 with ``time_weight`` 0.3 1/s and ``jerk_weight`` 0.3; ``jerk_ratio`` is the benchmark's
-(:func:`dualarm_env.common.metrics.jerk_ratio` of both arms' simulated joint angles, reset and
-every step): the carry's RMS joint jerk over that of the minimum-jerk move between the same joint
-angles in the same time, so a slow settle after T costs too. ``info``: ``is_success``,
-``time_to_success`` [s] (None without success), ``jerk_ratio`` (None below 4 samples),
-``duration`` T [s], ``law_jerk_ratio`` (the command's: the law's RMS jerk over the minimum-jerk
-law's), ``steps``, ``grasp_broken``, ``pos_error`` [m]. ``carry_id`` (default ``DualArmCarry-v0``)
-is the carry task to wrap, any task of the suite with the carry's observation
-(``DualArmCarryHard-v0``, ``DualArmCarryHeavy-v0``, ``DualArmCarryDisturbance-v0``); the other
-keyword arguments go to it (its ``action_mode`` must be ``object``).
+(:func:`dualarm_env.common.metrics.jerk_ratio` of both arms' simulated joint angles over the
+segment): its RMS joint jerk over that of the minimum-jerk move between the same joint angles in
+the same time, so a slow settle after T costs too. ``info``: ``is_success`` (the carry's: the
+last goal reached), ``time_to_success`` [s] (the segment's time when it reached its goal, else
+None), ``jerk_ratio`` (None below 4 samples), ``duration`` T [s], ``law_jerk_ratio`` (the
+command's: the law's RMS jerk over the minimum-jerk law's), ``steps`` (the segment's control
+steps), ``grasp_broken``, ``pos_error`` [m]. ``carry_id`` (default ``DualArmCarry-v0``) is the
+carry task to wrap, any task of the suite whose goal holds still while the bar moves to it
+(:data:`CARRY_IDS`: the default, hard, heavy, disturbance and waypoint tasks; one step per
+carry, three on the waypoint task); the other keyword arguments go to it (its ``action_mode``
+must be ``object``).
 
 At evaluation, :func:`primitive_policy` turns a trained model into a per-step policy of the
 ordinary ``DualArmCarry-v0`` (``object`` mode): the benchmark's episodes then measure it like any
@@ -51,6 +56,7 @@ import gymnasium as gym
 import numpy as np
 
 from dualarm_env.common.metrics import jerk_ratio
+from dualarm_env.envs.carry.layout import OBS
 from dualarm_env.envs.carry.scripted import QuinticCartesianPolicy
 from dualarm_env.exceptions import InvalidInput
 from dualarm_env.planning.primitive import SplineTimeLaw
@@ -73,8 +79,15 @@ PRIMITIVE_ID = "DualArmCarryPrimitive-v0"
 #: The episodic env's own arguments (the rest go to the carry env); what a trained model's
 #: per-step policy needs of them: :func:`primitive_policy`'s keywords.
 PRIMITIVE_ARGS = ("time_weight", "jerk_weight", "pose_gain", "t_min", "t_max", "carry_id")
-#: The carry tasks the primitive can wrap: those whose observation is the carry's.
-CARRY_IDS = ("DualArmCarry-v0", "DualArmCarryHard-v0", "DualArmCarryHeavy-v0", "DualArmCarryDisturbance-v0")
+#: The carry tasks the primitive can wrap: those whose goal holds still while the bar moves to it.
+CARRY_IDS = (
+    "DualArmCarry-v0",
+    "DualArmCarryHard-v0",
+    "DualArmCarryHeavy-v0",
+    "DualArmCarryDisturbance-v0",
+    "DualArmCarryWaypoints-v0",
+)
+_GOAL = np.r_[OBS["goal_pos"], OBS["goal_quat"]]  # the goal's entries of the observation
 T_MIN, T_MAX = 0.4, 2.5  # [s]
 
 
@@ -91,14 +104,15 @@ def decode(a, t_min: float = T_MIN, t_max: float = T_MAX) -> tuple[float, Spline
 class PrimitiveCarryPolicy(QuinticCartesianPolicy):
     """The primitive as a per-step policy of an ``object``-mode carry env.
 
-    ``choose(obs) -> (T [s], law)`` is called on each episode's first observation; the plan is
-    the geodesic from the bar's pose to the goal's with that duration and time law.
+    ``choose(obs) -> (T [s], law)`` is called on each episode's first observation and whenever
+    the observed goal changes (the waypoint task's next waypoint); the plan is the geodesic from
+    the bar's pose to the goal's with that duration and time law.
     """
 
     supported_modes: tuple[str, ...] = ("object",)
 
     def __init__(self, env, choose: Callable[[np.ndarray], tuple[float, SplineTimeLaw]], pose_gain: float = 5.0):
-        super().__init__(env, pose_gain=pose_gain)
+        super().__init__(env, pose_gain=pose_gain, replan_on_goal_change=True)
         self.choose = choose
 
     def plan(self, obs):
@@ -162,6 +176,7 @@ class DualArmCarryPrimitiveEnv(gym.Env):
         self._primitive: tuple[float, SplineTimeLaw] | None = None
         self.policy = PrimitiveCarryPolicy(self.carry, lambda obs: self._chosen(), pose_gain=pose_gain)
         self._obs: np.ndarray | None = None
+        self._start = True
 
     def _chosen(self) -> tuple[float, SplineTimeLaw]:
         assert self._primitive is not None
@@ -170,36 +185,39 @@ class DualArmCarryPrimitiveEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         self._obs, info = self.carry.reset(seed=seed, options=options)
+        self._start = True
         return self._obs, info
 
     def step(self, action):
         if self._obs is None:
-            raise InvalidInput("DualArmCarryPrimitive-v0: step() before reset()")
+            raise InvalidInput(f"{PRIMITIVE_ID}: step() before reset() (or after the episode ended)")
         self._primitive = T, law = decode(action, self.t_min, self.t_max)
-        obs, start, steps, info = self._obs, True, 0, {}
+        obs, steps, info = self._obs, 0, {}
+        goal = obs[_GOAL].copy()
         data = self.carry.unwrapped.data  # type: ignore[attr-defined]
         q = [data.qpos[:12].copy()]
+        terminated = truncated = False
         while True:
-            a, _ = self.policy.predict(obs, episode_start=np.array([start]))
-            start = False
+            a, _ = self.policy.predict(obs, episode_start=np.array([self._start]))
+            self._start = False
             obs, _, terminated, truncated, info = self.carry.step(a)
             q.append(data.qpos[:12].copy())
             steps += 1
-            if terminated or truncated:
+            if terminated or truncated or not np.array_equal(obs[_GOAL], goal):
                 break
         dt = float(self.carry.unwrapped.dt)  # type: ignore[attr-defined]
-        success = bool(info["is_success"])
+        ended = terminated or truncated
+        reached = bool(info["is_success"]) or not ended  # the goal reached: the carry's end or a new goal
         ratio = jerk_ratio(np.asarray(q), dt) if len(q) >= 4 and not np.array_equal(q[0], q[-1]) else None
-        t_success = steps * dt if success else None
-        if success:
+        if reached:
             jerk_term = min(ratio if ratio is not None else 1.0, 6.0) - 1.0
             reward = 1.0 - self.time_weight * steps * dt - self.jerk_weight * jerk_term
         else:
             reward = -1.0 - min(float(info["pos_error"]) / 0.1, 1.0)
-        self._obs = None  # one step per episode
+        self._obs = None if ended else obs
         out = dict(
-            is_success=success,
-            time_to_success=t_success,
+            is_success=bool(info["is_success"]),
+            time_to_success=steps * dt if reached else None,
             jerk_ratio=ratio,
             duration=T,
             law_jerk_ratio=law.jerk_ratio(),
@@ -207,7 +225,7 @@ class DualArmCarryPrimitiveEnv(gym.Env):
             grasp_broken=bool(info["grasp_broken"]),
             pos_error=float(info["pos_error"]),
         )
-        return obs, float(reward), True, False, out
+        return obs, float(reward), ended, False, out
 
     def close(self):
         self.carry.close()
