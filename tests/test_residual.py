@@ -49,6 +49,30 @@ def test_zero_action_is_the_scripted_carry(base, mode, cls):
         np.testing.assert_allclose(tr_res[:, :cmd], tr_plain[:, :cmd], atol=2e-4)
 
 
+@pytest.mark.parametrize("task", ["DualArmCarryObstacle-v0", "DualArmCarryWaypoints-v0", "DualArmCarryMovingGoal-v0"])
+def test_zero_action_on_the_via_base_is_the_via_point_carry(task):
+    """residual_base="via": a zero action is the via-point planner, replanned at each new goal
+    (waypoints, a moving goal) and through the detour (the obstacle): the same carry, to success."""
+    from dualarm_env.envs.carry.scripted import ViaPointCartesianPolicy
+
+    res = gym.make(task, action_mode="object", residual_base="via", residual_duration_scale=1.0)
+    plain = gym.make(task, action_mode="object")
+    policy = ViaPointCartesianPolicy(plain)
+    n_task = sum(f.size for f in plain.unwrapped.task_impl.obs_fields)  # the task's entries, last
+    for seed in (1_000_000, 1_000_003):
+        tr_res, info_res, k_res = _run(res, lambda o, k: np.zeros(6, np.float32), seed, steps=500)
+        tr_plain, info_plain, k_plain = _run(
+            plain, lambda o, k: policy.predict(o, episode_start=np.array([k == 0]))[0], seed, steps=500
+        )
+        assert info_res["is_success"] and info_plain["is_success"] and k_res == k_plain
+        cmd = OBS["command"].start
+        np.testing.assert_allclose(tr_res[:, :cmd], tr_plain[:, :cmd], atol=2e-4)
+        if n_task:
+            np.testing.assert_allclose(tr_res[:, -n_task:], tr_plain[:, -n_task:], atol=2e-4)
+    res.close()
+    plain.close()
+
+
 def test_the_action_moves_the_command_by_residual_scale():
     scale = 0.3
     res = DualArmCarryEnv(action_mode="object", residual_base="cartesian", residual_scale=scale)

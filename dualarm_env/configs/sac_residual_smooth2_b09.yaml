@@ -30,8 +30,7 @@ DualArmCarry-v0:
     joint_jerk_weight: 5.0e-4
 
 # The same route on the tasks of the suite whose observation is the carry's (issue 25, "Learned"):
-# the residual rides the Cartesian quintic planned once, so the moving-goal, waypoint and obstacle
-# tasks, where that plan goes to the wrong place, are left out.
+# the residual rides the Cartesian quintic planned once.
 DualArmCarryHard-v0:
   <<: *defaults
   env_kwargs: *b09_env
@@ -43,3 +42,21 @@ DualArmCarryHeavy-v0:
 DualArmCarryDisturbance-v0:
   <<: *defaults
   env_kwargs: *b09_env
+
+# On the tasks where a plan made once goes to the wrong place (a goal that moves, waypoints, a
+# post on the straight path) the residual rides the via-point planner instead: replanned at each
+# new goal, through the obstacle's detour, at 0.8 of its duration (via@x0.8 alone: 30/30 on the
+# obstacle task). Everything else as above.
+DualArmCarryMovingGoal-v0:
+  <<: *defaults
+  env_kwargs: &b09_via
+    <<: *b09_env
+    residual_base: via
+
+DualArmCarryWaypoints-v0:
+  <<: *defaults
+  env_kwargs: *b09_via
+
+DualArmCarryObstacle-v0:
+  <<: *defaults
+  env_kwargs: *b09_via

@@ -86,11 +86,11 @@ class DualArmCarryEnv(ActionPipeline):
     is that factor and ``info["cond_left"]``/``info["cond_right"]`` the Jacobians' condition
     numbers. In ``"free"`` mode rates are clipped per joint.
 
-    Residual actions (``residual_base="cartesian"`` or ``"joint"``, :mod:`dualarm_env.envs.carry.residual`):
+    Residual actions (``residual_base="cartesian"``, ``"joint"`` or ``"via"``, :mod:`dualarm_env.envs.carry.residual`):
     the command the table above reads is ``u_t = clip(b_t + residual_scale c_t, -1, 1)``, with
     ``b_t`` the scripted quintic carry's action (:mod:`dualarm_env.envs.carry.scripted`, its plan made at
-    reset from the first observation, duration times ``residual_duration_scale``) for the latest
-    observation; a zero action is the scripted carry.
+    reset from the first observation, ``via``: again at each new goal, duration times
+    ``residual_duration_scale``) for the latest observation; a zero action is the scripted carry.
 
     ## Observation Space
     ``Box(low, high, (58,) or (64,), float32)`` (65 or 77 with a residual base; 6 or 12 more with
@@ -247,7 +247,7 @@ class DualArmCarryEnv(ActionPipeline):
     | actuator_gain_spread | 0.0 | servo kp and kv each scaled by U(1 - s, 1 + s) per actuator at reset, s in [0, 0.5] |
     | damping_spread | 0.0 | joint damping scaled by U(1 - s, 1 + s) per joint at reset, s in [0, 0.5] |
     | object_friction_range | None | the bar's sliding friction U(low, high) at reset; None: the model's (1.0) |
-    | residual_base | None | None, or the scripted carry the action corrects: "cartesian" (modes object, master) or "joint" (master, projected) |
+    | residual_base | None | None, or the scripted carry the action corrects: "cartesian" (modes object, master), "joint" (master, projected) or "via" (object, master: the via-point carry, replanned at each new goal, through the obstacle's detour) |
     | residual_scale | 0.2 | with residual_base: the command is ``clip(b_t + residual_scale c_t)``, in (0, 1] |
     | residual_duration_scale | 1.0 | with residual_base: the base plan's duration over the planner's default, in (0, 4] |
     | max_episode_steps | None | horizon of the elapsed-time observation [steps]: None takes ``gymnasium.make``'s TimeLimit (``make(..., max_episode_steps=N)``), else 250; give it only for a raw env |

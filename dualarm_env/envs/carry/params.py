@@ -37,7 +37,7 @@ __all__ = [
 ACTION_MODES = MODE_NAMES  # the registered action modes' names (dualarm_env.control.modes)
 ACTION_INTEGRATORS = (None, "jerk")
 # residual bases and the action modes each supports (the scripted planners' modes)
-RESIDUAL_BASES = {"cartesian": ("object", "master"), "joint": ("master", "projected")}
+RESIDUAL_BASES = {"cartesian": ("object", "master"), "joint": ("master", "projected"), "via": ("object", "master")}
 SUCCESS_CRITERIA = ("rest", "pass_through")
 PHYSICS_TIMESTEP = 0.001  # [s], the scene's <option timestep> (a test holds the two together)
 # The payloads the model supports [kg], and the largest centre-of-mass offset per axis [m]. Beyond
@@ -105,7 +105,7 @@ class EnvParams:
     )
     residual_base: str | None = _p(
         None,
-        'None, or the scripted quintic carry the action corrects: "cartesian" or "joint" (dualarm_env.envs.carry.residual)',
+        'None, or the scripted quintic carry the action corrects: "cartesian", "joint" or "via" (dualarm_env.envs.carry.residual)',
     )
     residual_scale: float = _p(0.2, "the agent's action spans base +- residual_scale (action units), in (0, 1]")
     residual_duration_scale: float = _p(1.0, "the base plan's duration, times the planner's default, in (0, 4]")

@@ -1,10 +1,12 @@
 """Residual action parametrisation: the agent's action corrects a scripted quintic carry.
 
-With ``residual_base="cartesian"`` (or ``"joint"``) the env holds the scripted planner of
-:mod:`dualarm_env.envs.carry.scripted` (:class:`~dualarm_env.envs.carry.scripted.QuinticCartesianPolicy` or
-:class:`~dualarm_env.envs.carry.scripted.QuinticJointPolicy`, with ``duration_scale=residual_duration_scale``).
-At reset it plans from the observation the agent gets; each step the command that reaches the
-projection is
+With ``residual_base="cartesian"`` (or ``"joint"``, ``"via"``) the env holds the scripted planner of
+:mod:`dualarm_env.envs.carry.scripted` (:class:`~dualarm_env.envs.carry.scripted.QuinticCartesianPolicy`,
+:class:`~dualarm_env.envs.carry.scripted.QuinticJointPolicy` or
+:class:`~dualarm_env.envs.carry.scripted.ViaPointCartesianPolicy`, with ``duration_scale=residual_duration_scale``).
+At reset it plans from the observation the agent gets (``via``: again from the observation
+whenever the observed goal changes, the time since that plan its clock, and through the task's
+via points, the obstacle's detour); each step the command that reaches the projection is
 
     u_t = clip(b_t + residual_scale * c_t, -1, 1)
 
@@ -20,12 +22,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from dualarm_env.envs.carry.layout import residual_slices
-from dualarm_env.envs.carry.scripted import QuinticCartesianPolicy, QuinticJointPolicy
+from dualarm_env.envs.carry.layout import OBS, residual_slices
+from dualarm_env.envs.carry.scripted import QuinticCartesianPolicy, QuinticJointPolicy, ViaPointCartesianPolicy
 
 __all__ = ["ResidualBase", "BASE_POLICIES"]
 
-BASE_POLICIES = {"cartesian": QuinticCartesianPolicy, "joint": QuinticJointPolicy}
+BASE_POLICIES = {"cartesian": QuinticCartesianPolicy, "joint": QuinticJointPolicy, "via": ViaPointCartesianPolicy}
+_GOAL = np.r_[OBS["goal_pos"], OBS["goal_quat"]]  # the goal's entries of the observation
 
 
 class ResidualBase:
@@ -38,18 +41,22 @@ class ResidualBase:
         self._base_sl, self._phase_i = sl["base_action"], sl["plan_phase"].start
         self.base = np.zeros(n_act)  # b_t: the planner's action for the next step
         self._plan: dict = {}
+        self._replans = self.policy.replan_on_goal_change
+        self._t0, self._goal = 0.0, np.zeros(len(_GOAL))  # the current plan's start [s] and goal
 
     def start(self, obs: np.ndarray) -> None:
         """Plan for the episode that starts at ``obs`` and fill its residual fields."""
-        self._plan = self.policy.plan(obs.astype(np.float64))
+        self._plan, self._t0, self._goal = self.policy.plan(obs.astype(np.float64)), 0.0, obs[_GOAL].copy()
         self.observe(obs, 0.0)
 
     def observe(self, obs: np.ndarray, t: float) -> None:
         """The planner's next action for ``obs`` at ``t`` [s] since reset, into ``obs`` (in place)."""
-        b = self.policy.act(obs.astype(np.float64), self._plan, t)
+        if self._replans and not np.array_equal(obs[_GOAL], self._goal):  # a new goal: a new plan from here
+            self._plan, self._t0, self._goal = self.policy.plan(obs.astype(np.float64)), t, obs[_GOAL].copy()
+        b = self.policy.act(obs.astype(np.float64), self._plan, t - self._t0)
         np.clip(b, -1.0, 1.0, out=self.base)
         obs[self._base_sl] = self.base
-        obs[self._phase_i] = min(t / self._plan["T"], 1.0)
+        obs[self._phase_i] = min((t - self._t0) / self._plan["T"], 1.0)
 
     def command(self, c: np.ndarray) -> np.ndarray:
         """``clip(b_t + scale * c_t, -1, 1)``: what the projection receives."""
