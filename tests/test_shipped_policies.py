@@ -6,6 +6,8 @@ import pytest
 import yaml
 from dualarm_env.learned import POLICY_DIR, load_policy, shipped_policies
 
+from dualarm_env.envs.carry.primitive import PRIMITIVE_ID
+
 import dualarm_env  # noqa: F401
 
 pytest.importorskip("stable_baselines3")
@@ -27,7 +29,34 @@ def test_policies_are_shipped_in_the_package_with_their_records():
         assert (folder / "model.zip").stat().st_size < 5 * 2**20  # a few MB at most
 
 
-@pytest.mark.parametrize("name", sorted(SHIPPED))
+PER_STEP = sorted(n for n in SHIPPED if yaml.safe_load((SHIPPED[n] / "config.yaml").read_text())["env_id"] != PRIMITIVE_ID)
+PRIMITIVES = sorted(set(SHIPPED) - set(PER_STEP))
+
+
+@pytest.mark.parametrize("name", PRIMITIVES)
+def test_shipped_primitive_carries_held_out_episodes(name):
+    """A shipped movement primitive: one decision per carry in its own episodic env, and the
+    same carry as a per-step object-mode policy of DualArmCarry-v0 (what the benchmark runs)."""
+    from dualarm_env.envs.carry.primitive import DualArmCarryPrimitiveEnv, primitive_policy
+    from dualarm_env.evaluation.episodes import run_episode
+
+    config = yaml.safe_load((SHIPPED[name] / "config.yaml").read_text())
+    policy = load_policy(name)
+    env = DualArmCarryPrimitiveEnv(**config["env_kwargs"])
+    carry = gym.make("DualArmCarry-v0", action_mode="object")
+    per_step = primitive_policy(carry, policy, **config["env_kwargs"])
+    for seed in SEEDS:
+        obs, _ = env.reset(seed=seed)
+        _, _, terminated, _, info = env.step(policy.predict(obs, deterministic=True)[0])
+        assert terminated and info["is_success"] and not info["grasp_broken"], f"{name} failed on seed {seed}"
+        assert info["jerk_ratio"] < 3, f"{name}: jerk ratio {info['jerk_ratio']} on seed {seed}"
+        rec, _ = run_episode(carry, per_step, seed)
+        assert rec["success"] and rec["steps"] == info["steps"]
+    env.close()
+    carry.close()
+
+
+@pytest.mark.parametrize("name", PER_STEP)
 def test_shipped_policy_runs_held_out_episodes(name):
     folder = SHIPPED[name]
     config = yaml.safe_load((folder / "config.yaml").read_text())

@@ -5,8 +5,9 @@
 Writes ``dualarm_env/assets/policies/NAME/``: ``model.zip`` (the run's final model with the
 optimisers' state cleared: Adam's moments are only needed to go on training, and the cleared
 state compresses to almost nothing, so the zip is about half the size; SB3 loads it as usual),
-``vecnormalize.pkl``, ``config.yaml`` (the run's resolved config) and ``eval_log.csv`` (the
-run's evaluations during training), and ``RECORD.md`` (what, how, the evaluations table).
+``vecnormalize.pkl``, ``config.yaml`` (the run's resolved config, the run folder's absolute
+path made ``runs/<its parent's name>/<run>``) and ``eval_log.csv`` (the run's evaluations during
+training), and ``RECORD.md`` (what, how, the evaluations table).
 """
 
 from __future__ import annotations
@@ -65,7 +66,9 @@ def main(argv: list[str] | None = None) -> int:
     _clear_optimisers(loaded.model)
     loaded.model.save(out / "model.zip", exclude=["replay_buffer"])
     shutil.copy(run / "vecnormalize.pkl", out / "vecnormalize.pkl")
-    shutil.copy(run / "config.yaml", out / "config.yaml")
+    parent = str(run.resolve().parent)  # the record names no path of the machine that trained it
+    config_text = (run / "config.yaml").read_text().replace(parent, f"runs/{run.resolve().parent.name}")
+    atomic_write_text(out / "config.yaml", config_text)
     shutil.copy(run / "eval" / "log.csv", out / "eval_log.csv")
     steps = learned.zip_timesteps(run / "model.zip")
     text = [
@@ -75,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
         "",
         f"* command: `{args.command}`" if args.command else "",
         f"* algorithm: {str(cfg.get('algo', '')).upper()}, seed {cfg.get('seed')}, {steps} timesteps",
-        f"* env: `DualArmCarry-v0`, env_kwargs {cfg.get('env_kwargs')}",
+        f"* env: `{cfg.get('env_id', 'DualArmCarry-v0')}`, env_kwargs {cfg.get('env_kwargs')}",
         f"* training conditions: {args.conditions}" if args.conditions else "",
         "* files: `model.zip` (SB3; the optimisers' state cleared: for evaluation, not for resuming), "
         f"`vecnormalize.pkl`, `config.yaml`, `eval_log.csv`; load with `dualarm_env.learning.loading.load_policy({args.name!r})`",
