@@ -120,8 +120,9 @@ def test_learned_policy_keeps_its_training_env_kwargs(tmp_path, monkeypatch):
     shipped = learned.shipped_policies()
     if not shipped:
         pytest.skip("no shipped learned policy")
-    name = next(iter(shipped))
-    cfg = learned.load_policy(shipped[name] / "model.zip").config or {}
+    configs = {n: learned.load_policy(f / "model.zip").config or {} for n, f in shipped.items()}
+    name = next(n for n, c in configs.items() if c.get("env_id") != "DualArmCarryPrimitive-v0")  # a per-step one
+    cfg = configs[name]
     own = {k: v for k, v in (cfg.get("env_kwargs") or {}).items() if k not in R.KNOBS and k != "config"}
     assert own, f"{name} has no env_kwargs of its own to check"
     built: list[dict] = []
