@@ -22,7 +22,7 @@ from dualarm_env.common.config import load_yaml
 from dualarm_env.common.io import atomic_write_text
 from dualarm_env.learning import loading as learned
 
-ASSETS = Path(learned.__file__).parent / "assets" / "policies"
+ASSETS = learned.POLICY_DIR  # dualarm_env/assets/policies
 
 
 def _clear_optimisers(model) -> None:
