@@ -6,9 +6,8 @@ import pytest
 import yaml
 from dualarm_env.learned import POLICY_DIR, load_policy, shipped_policies
 
-from dualarm_env.envs.carry.primitive import PRIMITIVE_ID
-
 import dualarm_env  # noqa: F401
+from dualarm_env.envs.carry.primitive import PRIMITIVE_ID
 
 pytest.importorskip("stable_baselines3")
 
@@ -34,7 +33,9 @@ def test_policies_are_shipped_in_the_package_with_their_records():
         assert (folder / "model.zip").stat().st_size < 5 * 2**20  # a few MB at most
 
 
-PER_STEP = sorted(n for n in SHIPPED if yaml.safe_load((SHIPPED[n] / "config.yaml").read_text())["env_id"] != PRIMITIVE_ID)
+PER_STEP = sorted(
+    n for n in SHIPPED if yaml.safe_load((SHIPPED[n] / "config.yaml").read_text())["env_id"] != PRIMITIVE_ID
+)
 PRIMITIVES = sorted(set(SHIPPED) - set(PER_STEP))
 
 
