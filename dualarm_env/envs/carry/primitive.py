@@ -56,8 +56,7 @@ import gymnasium as gym
 import numpy as np
 
 from dualarm_env.common.metrics import jerk_ratio
-from dualarm_env.envs.carry.layout import OBS
-from dualarm_env.envs.carry.scripted import QuinticCartesianPolicy
+from dualarm_env.envs.carry.scripted import _GOAL, QuinticCartesianPolicy
 from dualarm_env.exceptions import InvalidInput
 from dualarm_env.planning.primitive import SplineTimeLaw
 
@@ -87,7 +86,6 @@ CARRY_IDS = (
     "DualArmCarryDisturbance-v0",
     "DualArmCarryWaypoints-v0",
 )
-_GOAL = np.r_[OBS["goal_pos"], OBS["goal_quat"]]  # the goal's entries of the observation
 T_MIN, T_MAX = 0.4, 2.5  # [s]
 
 
