@@ -56,7 +56,8 @@ import gymnasium as gym
 import numpy as np
 
 from dualarm_env.common.metrics import jerk_ratio
-from dualarm_env.envs.carry.scripted import _GOAL, QuinticCartesianPolicy
+from dualarm_env.envs.carry.layout import OBS
+from dualarm_env.envs.carry.scripted import QuinticCartesianPolicy
 from dualarm_env.exceptions import InvalidInput
 from dualarm_env.planning.primitive import SplineTimeLaw
 
@@ -86,6 +87,7 @@ CARRY_IDS = (
     "DualArmCarryDisturbance-v0",
     "DualArmCarryWaypoints-v0",
 )
+_GOAL = np.r_[OBS["goal_pos"], OBS["goal_quat"]]  # the goal's entries of the observation
 T_MIN, T_MAX = 0.4, 2.5  # [s]
 
 

@@ -22,12 +22,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from dualarm_env.envs.carry.layout import residual_slices
-from dualarm_env.envs.carry.scripted import _GOAL, QuinticCartesianPolicy, QuinticJointPolicy, ViaPointCartesianPolicy
+from dualarm_env.envs.carry.layout import OBS, residual_slices
+from dualarm_env.envs.carry.scripted import QuinticCartesianPolicy, QuinticJointPolicy, ViaPointCartesianPolicy
 
 __all__ = ["ResidualBase", "BASE_POLICIES"]
 
 BASE_POLICIES = {"cartesian": QuinticCartesianPolicy, "joint": QuinticJointPolicy, "via": ViaPointCartesianPolicy}
+_GOAL = np.r_[OBS["goal_pos"], OBS["goal_quat"]]  # the goal's entries of the observation
 
 
 class ResidualBase:
