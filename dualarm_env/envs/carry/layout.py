@@ -23,6 +23,7 @@ __all__ = [
     "RESIDUAL_FIELDS",
     "OBS",
     "OBS_FIXED_SIZE",
+    "OBS_GOAL_POSE",
     "obs_size",
     "obs_bounds",
     "residual_slices",
@@ -77,6 +78,8 @@ OBS: dict[str, slice] = _slices()
 OBS["q"] = slice(OBS["q_left"].start, OBS["q_right"].stop)  # both arms' angles
 OBS["qd"] = slice(OBS["qd_left"].start, OBS["qd_right"].stop)
 OBS_FIXED_SIZE = OBS["command"].start  # entries before the command (52)
+#: The goal pose's entries: position [m] then quaternion (7; an index array, ``obs[OBS_GOAL_POSE]``).
+OBS_GOAL_POSE = np.r_[OBS["goal_pos"], OBS["goal_quat"]]
 
 
 #: Appended after ``command`` when the action is a residual on a scripted carry (``residual_base``).

@@ -56,7 +56,7 @@ import gymnasium as gym
 import numpy as np
 
 from dualarm_env.common.metrics import jerk_ratio
-from dualarm_env.envs.carry.layout import OBS
+from dualarm_env.envs.carry.layout import OBS_GOAL_POSE
 from dualarm_env.envs.carry.scripted import QuinticCartesianPolicy
 from dualarm_env.exceptions import InvalidInput
 from dualarm_env.planning.primitive import SplineTimeLaw
@@ -87,7 +87,6 @@ CARRY_IDS = (
     "DualArmCarryDisturbance-v0",
     "DualArmCarryWaypoints-v0",
 )
-_GOAL = np.r_[OBS["goal_pos"], OBS["goal_quat"]]  # the goal's entries of the observation
 T_MIN, T_MAX = 0.4, 2.5  # [s]
 
 
@@ -193,7 +192,7 @@ class DualArmCarryPrimitiveEnv(gym.Env):
             raise InvalidInput(f"{PRIMITIVE_ID}: step() before reset() (or after the episode ended)")
         self._primitive = T, law = decode(action, self.t_min, self.t_max)
         obs, steps, info = self._obs, 0, {}
-        goal = obs[_GOAL].copy()
+        goal = obs[OBS_GOAL_POSE].copy()
         data = self.carry.unwrapped.data  # type: ignore[attr-defined]
         q = [data.qpos[:12].copy()]
         terminated = truncated = False
@@ -203,7 +202,7 @@ class DualArmCarryPrimitiveEnv(gym.Env):
             obs, _, terminated, truncated, info = self.carry.step(a)
             q.append(data.qpos[:12].copy())
             steps += 1
-            if terminated or truncated or not np.array_equal(obs[_GOAL], goal):
+            if terminated or truncated or not np.array_equal(obs[OBS_GOAL_POSE], goal):
                 break
         dt = float(self.carry.unwrapped.dt)  # type: ignore[attr-defined]
         ended = terminated or truncated

@@ -22,13 +22,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from dualarm_env.envs.carry.layout import OBS, residual_slices
+from dualarm_env.envs.carry.layout import OBS_GOAL_POSE, residual_slices
 from dualarm_env.envs.carry.scripted import QuinticCartesianPolicy, QuinticJointPolicy, ViaPointCartesianPolicy
 
 __all__ = ["ResidualBase", "BASE_POLICIES"]
 
 BASE_POLICIES = {"cartesian": QuinticCartesianPolicy, "joint": QuinticJointPolicy, "via": ViaPointCartesianPolicy}
-_GOAL = np.r_[OBS["goal_pos"], OBS["goal_quat"]]  # the goal's entries of the observation
 
 
 class ResidualBase:
@@ -42,17 +41,17 @@ class ResidualBase:
         self.base = np.zeros(n_act)  # b_t: the planner's action for the next step
         self._plan: dict = {}
         self._replans = self.policy.replan_on_goal_change
-        self._t0, self._goal = 0.0, np.zeros(len(_GOAL))  # the current plan's start [s] and goal
+        self._t0, self._goal = 0.0, np.zeros(len(OBS_GOAL_POSE))  # the current plan's start [s] and goal
 
     def start(self, obs: np.ndarray) -> None:
         """Plan for the episode that starts at ``obs`` and fill its residual fields."""
-        self._plan, self._t0, self._goal = self.policy.plan(obs.astype(np.float64)), 0.0, obs[_GOAL].copy()
+        self._plan, self._t0, self._goal = self.policy.plan(obs.astype(np.float64)), 0.0, obs[OBS_GOAL_POSE].copy()
         self.observe(obs, 0.0)
 
     def observe(self, obs: np.ndarray, t: float) -> None:
         """The planner's next action for ``obs`` at ``t`` [s] since reset, into ``obs`` (in place)."""
-        if self._replans and not np.array_equal(obs[_GOAL], self._goal):  # a new goal: a new plan from here
-            self._plan, self._t0, self._goal = self.policy.plan(obs.astype(np.float64)), t, obs[_GOAL].copy()
+        if self._replans and not np.array_equal(obs[OBS_GOAL_POSE], self._goal):  # a new goal: a new plan from here
+            self._plan, self._t0, self._goal = self.policy.plan(obs.astype(np.float64)), t, obs[OBS_GOAL_POSE].copy()
         b = self.policy.act(obs.astype(np.float64), self._plan, t - self._t0)
         np.clip(b, -1.0, 1.0, out=self.base)
         obs[self._base_sl] = self.base

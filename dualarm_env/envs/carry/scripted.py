@@ -32,16 +32,13 @@ import numpy as np
 from dualarm_env.common.transforms import quat_conj, quat_log, quat_mul, quat_to_mat
 from dualarm_env.control import projection as P
 from dualarm_env.control.modes import ACTION_MODES
-from dualarm_env.envs.carry.layout import OBS, OBS_ELAPSED
+from dualarm_env.envs.carry.layout import OBS, OBS_ELAPSED, OBS_GOAL_POSE
 from dualarm_env.exceptions import InvalidInput
 from dualarm_env.planning.trajectory import PoseInterpolator, quintic_time_scaling
 from dualarm_env.robot import kinematics as K
 from dualarm_env.robot import model as M
 
 __all__ = ["OBS", "QuinticJointPolicy", "QuinticCartesianPolicy", "ViaPointCartesianPolicy", "RandomPolicy"]
-
-
-_GOAL = np.r_[OBS["goal_pos"], OBS["goal_quat"]]  # the goal's entries of the observation
 
 
 class _ScriptedPolicy:
@@ -114,9 +111,9 @@ class _ScriptedPolicy:
         for i, o in enumerate(obs):
             t = self._time(o)
             if self._plans[i] is None or starts[i] or o[OBS_ELAPSED] == 0:
-                self._plans[i] = (t, self.plan(o), o[_GOAL].copy())
-            elif self.replan_on_goal_change and not np.array_equal(o[_GOAL], self._plans[i][2]):
-                self._plans[i] = (t, self.plan(o), o[_GOAL].copy())  # a new goal: a new plan from here
+                self._plans[i] = (t, self.plan(o), o[OBS_GOAL_POSE].copy())
+            elif self.replan_on_goal_change and not np.array_equal(o[OBS_GOAL_POSE], self._plans[i][2]):
+                self._plans[i] = (t, self.plan(o), o[OBS_GOAL_POSE].copy())  # a new goal: a new plan from here
             t0, plan, _ = self._plans[i]
             actions[i] = np.clip(self.act(o, plan, t - t0), -1.0, 1.0)
         return (actions[0] if single else actions), state
