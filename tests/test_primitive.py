@@ -15,15 +15,18 @@ import dualarm_env  # noqa: F401  (registers the envs)
 from dualarm_env.envs.carry.layout import OBS
 from dualarm_env.envs.carry.primitive import (
     ACTION_SIZE,
+    DETOUR_ACTION_SIZE,
     PRIMITIVE_ID,
     DualArmCarryPrimitiveEnv,
+    Primitive,
     PrimitiveCarryPolicy,
+    action_size,
     decode,
     primitive_policy,
 )
 from dualarm_env.envs.carry.scripted import QuinticCartesianPolicy
 from dualarm_env.exceptions import InvalidInput
-from dualarm_env.planning.primitive import QUINTIC_INNER, QUINTIC_JERK_COST, SplineTimeLaw
+from dualarm_env.planning.primitive import QUINTIC_INNER, QUINTIC_JERK_COST, SplineTimeLaw, plateau
 from dualarm_env.planning.trajectory import PoseInterpolator, quintic_time_scaling
 
 RNG_SEED = 20261223
@@ -78,6 +81,26 @@ def test_jerk_cost_against_a_dense_quadrature():
     assert law.jerk_cost() == pytest.approx(dense, rel=1e-4)
 
 
+def test_the_plateau_rises_holds_and_falls_smoothly():
+    """The detour's shape against its closed form's finite differences, its ends and its top."""
+    h = 1e-6
+    for w in (0.1, 0.25, 0.5):
+        assert plateau(0.0, w) == (0.0, 0.0, 0.0) and plateau(1.0, w) == (0.0, 0.0, 0.0)
+        assert plateau(0.5, w)[0] == pytest.approx(1.0)
+        assert plateau(w / 2, w)[0] == pytest.approx(0.5) and plateau(1 - w / 2, w)[0] == pytest.approx(0.5)
+        for s in np.linspace(0.013, 0.987, 29):
+            b, db, ddb = plateau(s, w)
+            assert 0.0 <= b <= 1.0
+            assert db == pytest.approx((plateau(s + h, w)[0] - plateau(s - h, w)[0]) / (2 * h), abs=1e-6)
+            assert ddb == pytest.approx((plateau(s + h, w)[1] - plateau(s - h, w)[1]) / (2 * h), abs=1e-3)
+        for edge in (w, 1 - w):  # C2 where a ramp meets the level part
+            lo, hi = plateau(edge - 1e-9, w), plateau(edge + 1e-9, w)
+            np.testing.assert_allclose(lo, hi, atol=1e-3)
+    for bad in (0.0, 0.6, -0.1):
+        with pytest.raises(InvalidInput, match="width must be in"):
+            plateau(0.3, bad)
+
+
 @pytest.mark.parametrize("bad", [[0.1, 0.2], [0.1, np.nan, 0.3], "abc"])
 def test_bad_control_points_are_refused(bad):
     with pytest.raises(InvalidInput, match="3 finite numbers"):
@@ -86,15 +109,24 @@ def test_bad_control_points_are_refused(bad):
 
 # ------------------------------------------------------------------------------------------- decode
 def test_decode_maps_the_action_box_onto_duration_and_control_points():
-    T, law = decode(np.zeros(ACTION_SIZE))
-    assert T == pytest.approx(1.45) and np.allclose(law.inner, 0.5)
-    T, law = decode([-1, -1, -1, -1])
+    T, law, offset, _ = decode(np.zeros(ACTION_SIZE))
+    assert T == pytest.approx(1.45) and np.allclose(law.inner, 0.5) and offset is None
+    T, law, _, _ = decode([-1, -1, -1, -1])
     assert T == pytest.approx(0.4) and np.allclose(law.inner, 0.0)
-    T, law = decode([5, 1, 1, 1])  # clipped
+    T, law, _, _ = decode([5, 1, 1, 1])  # clipped
     assert T == pytest.approx(2.5) and np.allclose(law.inner, 1.0)
     assert decode([0, 0, 0, 0], t_min=1.0, t_max=2.0)[0] == pytest.approx(1.5)
     with pytest.raises(InvalidInput, match="4 finite numbers"):
         decode([0, 0, 0])
+    # the detour's four more: offset [m] and ramp width
+    p = decode(np.zeros(DETOUR_ACTION_SIZE), detour=True)
+    assert p.T == pytest.approx(1.45) and np.array_equal(p.offset, np.zeros(3)) and p.width == pytest.approx(0.3)
+    p = decode([0, 0, 0, 0, 1, -1, 3, -1], detour=True, detour_max=0.05)
+    np.testing.assert_allclose(p.offset, [0.05, -0.05, 0.05])  # clipped to the box
+    assert p.width == pytest.approx(0.1) and decode([0] * 7 + [1], detour=True).width == pytest.approx(0.5)
+    with pytest.raises(InvalidInput, match="8 finite numbers"):
+        decode(np.zeros(ACTION_SIZE), detour=True)
+    assert action_size() == ACTION_SIZE and action_size(True) == DETOUR_ACTION_SIZE
 
 
 # --------------------------------------------------------------------------------------- the policy
@@ -140,6 +172,134 @@ def test_the_primitive_tracks_its_own_law():
     env.close()
 
 
+def test_a_zero_detour_is_the_straight_primitive():
+    env = gym.make("DualArmCarry-v0", action_mode="object")
+    law = SplineTimeLaw([0.3, 0.6, 0.8])
+    straight = PrimitiveCarryPolicy(env, lambda obs: (1.1, law))
+    bent = PrimitiveCarryPolicy(env, lambda obs: Primitive(1.1, law, np.zeros(3), 0.2))
+    obs, _ = env.reset(seed=1_000_002)
+    start = True
+    for _ in range(70):
+        a, _ = straight.predict(obs, episode_start=np.array([start]))
+        b, _ = bent.predict(obs, episode_start=np.array([start]))
+        np.testing.assert_allclose(b, a, atol=1e-7)
+        start = False
+        obs, _, terminated, truncated, _ = env.step(a)
+        if terminated or truncated:
+            break
+    env.close()
+
+
+def test_the_detour_primitive_tracks_its_bent_path():
+    """Pose feedback off: the linear action is the time derivative of the bent path
+    ``line(s(t)) + plateau(s(t), w) d`` (central differences of the closed form), at every step."""
+    env = gym.make("DualArmCarry-v0", action_mode="object")
+    u = env.unwrapped
+    T, law, d, w = 2.0, SplineTimeLaw([0.3, 0.6, 0.8]), np.array([0.01, -0.02, 0.02]), 0.5
+    prim = PrimitiveCarryPolicy(env, lambda obs: Primitive(T, law, d, w), pose_gain=0.0)
+    obs, _ = env.reset(seed=1_000_001)
+    line = PoseInterpolator(
+        obs[OBS["object_pos"]], obs[OBS["object_quat"]], obs[OBS["goal_pos"]], obs[OBS["goal_quat"]]
+    )
+
+    def path(t):
+        s = law.at(T, t)[0]
+        return line(s).pos + plateau(s, w)[0] * d
+
+    start, h, lifted = True, 1e-5, 0.0
+    for k in range(1, 100):
+        a, _ = prim.predict(obs, episode_start=np.array([start]))
+        assert np.abs(a).max() < 1  # not clipped
+        start = False
+        t = (k - 1) * u.dt
+        expect = (path(t + h) - path(t - h)) / (2 * h) if t > 0 else np.zeros(3)
+        np.testing.assert_allclose(a[:3] * u.max_object_speed, expect, atol=2e-5)
+        lifted = max(lifted, float(path(t)[2] - line(law.at(T, t)[0]).pos[2]))
+        obs, _, terminated, truncated, _ = env.step(a)
+        if terminated or truncated:  # the bar gone off its path (no feedback): the test has its steps
+            break
+    assert k > 60
+    assert lifted == pytest.approx(0.02, abs=5e-4)  # the top of the bump: the whole offset
+    env.close()
+
+
+def test_following_the_goal_feeds_its_motion_forward():
+    """On the moving-goal task, pose feedback off: the linear action is the time derivative of
+    ``p0 + s(t) (g(t) - p0)`` with the goal g observed at each step (central differences across
+    steps), the goal's own velocity included; the plan is made once."""
+    env = gym.make("DualArmCarryMovingGoal-v0", action_mode="object")
+    u = env.unwrapped
+    T, law = 1.0, SplineTimeLaw(QUINTIC_INNER)
+    calls = []
+
+    def choose(obs):
+        calls.append(1)
+        return T, law
+
+    prim = PrimitiveCarryPolicy(env, choose, pose_gain=0.0, follow_goal=True)
+    obs, _ = env.reset(seed=1_000_003)
+    p0 = obs[OBS["object_pos"]].astype(float)
+    acts, refs, start = [], [], True
+    for k in range(150):
+        a, _ = prim.predict(obs, episode_start=np.array([start]))
+        start = False
+        s = law.at(T, k * u.dt)[0]
+        refs.append(p0 + s * (obs[OBS["goal_pos"]].astype(float) - p0))
+        acts.append(a[:3] * u.max_object_speed)
+        obs, _, terminated, truncated, _ = env.step(a)
+        if terminated or truncated:
+            break
+    refs, acts = np.array(refs), np.array(acts)
+    fd = (refs[2:] - refs[:-2]) / (2 * u.dt)
+    assert np.abs(fd).max() > 0.02  # the goal moved while followed
+    np.testing.assert_allclose(acts[1:-1], fd, atol=2e-3)
+    assert len(calls) == 1  # one decision: the moving goal is followed, not replanned
+    env.close()
+
+
+def test_the_detour_passes_the_post_the_straight_primitive_hits():
+    a = np.array([0.3, -0.8, 0.0, 0.8, 0.0, 0.0, 0.5, -1.0], np.float32)  # T 2.74 s, 5 cm up, ramps 0.1
+    straight = DualArmCarryPrimitiveEnv(carry_id="DualArmCarryObstacle-v0", t_max=4.0)
+    bent = DualArmCarryPrimitiveEnv(carry_id="DualArmCarryObstacle-v0", t_max=4.0, detour=True)
+    for seed in (1_000_000, 1_000_002, 1_000_004):
+        straight.reset(seed=seed)
+        info = straight.step(a[:4])[4]
+        assert not info["is_success"] and info["collisions"] >= 1  # the straight line meets the post
+        bent.reset(seed=seed)
+        info = bent.step(a)[4]
+        assert info["is_success"] and info["collisions"] == 0
+    straight.close()
+    bent.close()
+
+
+def test_on_the_moving_goal_task_one_step_follows_the_goal_to_its_end():
+    from dualarm_env.evaluation.episodes import run_episode
+
+    a = np.array([0.0, -0.8, 0.0, 0.8], np.float32)
+    env = DualArmCarryPrimitiveEnv(carry_id="DualArmCarryMovingGoal-v0", follow_goal=True, t_max=4.0)
+    check_env(env, skip_render_check=True)
+    env.reset(seed=1_000_005)
+    task = env.carry.unwrapped.task_impl
+    obs, reward, terminated, truncated, info = env.step(a)
+    assert terminated and not truncated and info["is_success"] and task.goal_final
+    np.testing.assert_allclose(obs[OBS["goal_pos"]], task.final_goal[0], atol=1e-6)  # at rest at B
+    expect = 1 - 0.3 * info["time_to_success"] - 0.3 * (min(info["jerk_ratio"], 6) - 1)
+    assert reward == pytest.approx(expect, abs=1e-12)
+    env.close()
+
+    carry = gym.make("DualArmCarryMovingGoal-v0", action_mode="object")
+    calls = []
+
+    class Fixed:
+        def predict(self, obs, deterministic=True):
+            calls.append(1)
+            return a, None
+
+    rec, _ = run_episode(carry, primitive_policy(carry, Fixed(), t_max=4.0, follow_goal=True), 1_000_005)
+    carry.close()
+    assert rec["success"] and rec["steps"] == info["steps"] and len(calls) == 1
+
+
 # -------------------------------------------------------------------------------- the episodic task
 def test_the_episodic_env_passes_gymnasiums_checker_and_is_registered():
     env = gym.make(PRIMITIVE_ID)
@@ -154,9 +314,19 @@ def test_the_episodic_env_passes_gymnasiums_checker_and_is_registered():
     with pytest.raises(InvalidInput, match="0 < t_min < t_max"):
         DualArmCarryPrimitiveEnv(t_min=2.0, t_max=1.0)
     with pytest.raises(InvalidInput, match="carry_id must be one of"):
-        DualArmCarryPrimitiveEnv(carry_id="DualArmCarryObstacle-v0")  # a detour: not a straight line
-    with pytest.raises(InvalidInput, match="carry_id must be one of"):
+        DualArmCarryPrimitiveEnv(carry_id="DualArmCarry-v9")
+    with pytest.raises(InvalidInput, match="must follow it"):
         DualArmCarryPrimitiveEnv(carry_id="DualArmCarryMovingGoal-v0")  # a goal moving while the bar does
+    for name in ("detour", "follow_goal"):
+        with pytest.raises(InvalidInput, match=f"{name} must be True or False"):
+            DualArmCarryPrimitiveEnv(**{name: 1})
+    for bad in (0, -0.1, 0.5, float("nan")):
+        with pytest.raises(InvalidInput, match="detour_max must be a number in"):
+            DualArmCarryPrimitiveEnv(detour_max=bad)
+    env = gym.make(PRIMITIVE_ID, carry_id="DualArmCarryObstacle-v0", detour=True)
+    check_env(env.unwrapped, skip_render_check=True)
+    assert env.action_space.shape == (DETOUR_ACTION_SIZE,)
+    env.close()
 
 
 def test_the_primitive_wraps_another_carry_task_of_the_suite():
@@ -178,7 +348,7 @@ def test_one_step_is_the_carry_the_benchmark_would_run_and_its_reward_is_documen
     env.reset(seed=1_000_002)
     _, reward, terminated, truncated, info = env.step(a)
     assert terminated and not truncated and info["is_success"]
-    T, law = decode(a)
+    T, law, _, _ = decode(a)
     expect = 1 - 0.3 * info["time_to_success"] - 0.3 * (min(info["jerk_ratio"], 6) - 1)
     assert reward == pytest.approx(expect, abs=1e-12)
     assert info["duration"] == pytest.approx(T) and info["law_jerk_ratio"] == pytest.approx(law.jerk_ratio())
@@ -270,6 +440,35 @@ def test_a_trained_primitive_runs_in_the_benchmark_as_an_object_mode_policy(tmp_
         obs, _ = env.reset(seed=rec["seed"])
         _, _, _, _, info = env.step(loaded.predict(obs, deterministic=True)[0])
         assert rec["steps"] == info["steps"] and rec["success"] == info["is_success"]
+    env.close()
+
+
+def test_a_trained_detour_primitive_runs_in_the_benchmark_on_its_task(tmp_path):
+    """The primitive's own arguments (detour, t_max) travel from the training config to the
+    benchmark's per-step policy: the benchmark's carries are the episodic env's."""
+    pytest.importorskip("stable_baselines3")
+    from dualarm_env.evaluation import benchmark as B
+    from dualarm_env.learning import train as T
+    from dualarm_env.learning.loading import load_policy
+
+    run = T.main(
+        ["--algo", "ppo", "--config", "ppo_primitive", "--env-id", PRIMITIVE_ID, "--total-timesteps", "64",
+         "--eval-freq", "0", "--checkpoint-freq", "0", "--run-dir", str(tmp_path), "--run-name", "det",
+         "--no-progress", "--env-arg", "carry_id=DualArmCarryObstacle-v0", "--env-arg", "detour=true",
+         "--env-arg", "t_max=4.0"]
+    )  # fmt: skip
+    res = B.main(
+        ["--policies", str(run), "--task", "DualArmCarryObstacle-v0", "--episodes", "2", "--workers", "1",
+         "--no-plots", "--out", str(tmp_path / "b")]
+    )  # fmt: skip
+    loaded = load_policy(run)
+    assert loaded.model.action_space.shape == (DETOUR_ACTION_SIZE,)
+    env = DualArmCarryPrimitiveEnv(carry_id="DualArmCarryObstacle-v0", detour=True, t_max=4.0)
+    for rec in res["episodes"]:
+        obs, _ = env.reset(seed=rec["seed"])
+        _, _, _, _, info = env.step(loaded.predict(obs, deterministic=True)[0])
+        assert rec["steps"] == info["steps"] and rec["success"] == info["is_success"]
+        assert rec["collided"] == (info["collisions"] > 0)
     env.close()
 
 

@@ -6,8 +6,8 @@
 #   for the hard, heavy and disturbance tasks, on the via-point planner (the config's entries) for
 #   the moving-goal and obstacle tasks; runs b09_<task>_s<seed> in $RES_RUNS.
 # * movement primitive, `--config ppo_primitive` on DualArmCarryPrimitive-v0 with carry_id=<task>
-#   and t_max=4.0 (6 000 decisions): hard, heavy, disturbance and waypoint tasks; runs
-#   prim_<task>_s<seed> in $PRIM_RUNS.
+#   and t_max=4.0 (6 000 decisions): every task, with detour=true on the obstacle task and
+#   follow_goal=true on the moving-goal task; runs prim_<task>_s<seed> in $PRIM_RUNS.
 # From a clone's root; results go to $OUT (default out/suite_learned; OUT=results/suite_learned
 # refreshes the committed ones): $OUT/<task id>/ (residual) and $OUT/<task id>/primitive/.
 #   bash tools/suite_learned_study.sh            # train (skips finished runs), then evaluate
@@ -22,7 +22,8 @@ export MUJOCO_GL=${MUJOCO_GL:-egl}
 declare -A ID=([hard]=DualArmCarryHard-v0 [heavy]=DualArmCarryHeavy-v0 [disturbance]=DualArmCarryDisturbance-v0
   [moving]=DualArmCarryMovingGoal-v0 [obstacle]=DualArmCarryObstacle-v0 [waypoints]=DualArmCarryWaypoints-v0)
 RESIDUAL_TASKS=${RESIDUAL_TASKS:-"hard heavy disturbance moving obstacle"}
-PRIMITIVE_TASKS=${PRIMITIVE_TASKS:-"hard heavy disturbance waypoints"}
+PRIMITIVE_TASKS=${PRIMITIVE_TASKS:-"hard heavy disturbance waypoints moving obstacle"}
+declare -A PRIM_ARGS=([obstacle]="--env-arg detour=true" [moving]="--env-arg follow_goal=true")
 
 residual() {  # task seed
   local run="$RES_RUNS/b09_$1_s$2"
@@ -33,7 +34,7 @@ primitive() {  # task seed
   local run="$PRIM_RUNS/prim_$1_s$2"
   [ -f "$run/model.zip" ] || dualarm-train --algo ppo --config ppo_primitive --env-id DualArmCarryPrimitive-v0 \
     --seed "$2" --eval-freq 500 --checkpoint-freq 500 --run-dir "$PRIM_RUNS" --run-name "prim_$1_s$2" \
-    --no-progress --env-arg "carry_id=${ID[$1]}" --env-arg t_max=4.0 > "$run.log" 2>&1
+    --no-progress --env-arg "carry_id=${ID[$1]}" --env-arg t_max=4.0 ${PRIM_ARGS[$1]:-} > "$run.log" 2>&1
 }
 mkdir -p "$RES_RUNS" "$PRIM_RUNS" "$OUT"
 if [ "${1:-}" != evaluate ]; then

@@ -34,7 +34,7 @@ from dualarm_env.common.metrics import (
 from dualarm_env.control.modes import ACTION_MODES
 from dualarm_env.envs.carry.layout import OBS
 from dualarm_env.envs.carry.params import PARAM_NAMES, EnvParams
-from dualarm_env.envs.carry.primitive import ACTION_SIZE, PRIMITIVE_ARGS, PRIMITIVE_ID, primitive_policy
+from dualarm_env.envs.carry.primitive import PRIMITIVE_ARGS, PRIMITIVE_ID, action_size, primitive_policy
 from dualarm_env.envs.carry.ruckig_carry import RuckigCarryPolicy
 from dualarm_env.envs.carry.scripted import (
     QuinticCartesianPolicy,
@@ -402,7 +402,7 @@ def _check_spaces(
     env_kwargs: dict,
     time_limit: int,
     env_id: str,
-    primitive: bool = False,
+    primitive: dict | None = None,
 ) -> int:
     """Build the policy's env once: its spaces must match the model's (a primitive's action: its
     parameters); returns the env's action size."""
@@ -412,9 +412,12 @@ def _check_spaces(
         raise BenchmarkError(f"policy {name!r}: cannot build its env with {env_kwargs}: {exc}") from exc
     try:
         m = loaded.model
+        act = env.action_space  # a primitive's: its parameters
+        if primitive is not None:
+            act = gym.spaces.Box(-1, 1, (action_size(bool(primitive.get("detour", False))),))
         for what, ms, es in (
             ("observation", m.observation_space, env.observation_space),
-            ("action", m.action_space, gym.spaces.Box(-1, 1, (ACTION_SIZE,)) if primitive else env.action_space),
+            ("action", m.action_space, act),
         ):
             if getattr(ms, "shape", None) != es.shape:
                 raise BenchmarkError(
@@ -468,7 +471,9 @@ def _learned_spec(name: str, path: Path, opts: argparse.Namespace, base_kwargs: 
     if trained_on != env_id:  # another task of the suite: its own horizon (the spaces must match)
         horizon = TASK_SUITE[env_id].max_episode_steps
     time_limit = int(horizon or defaults["max_episode_steps"])
-    n_act = _check_spaces(name, zip_path, loaded, env_kwargs, time_limit, env_id, trained_on == PRIMITIVE_ID)
+    n_act = _check_spaces(
+        name, zip_path, loaded, env_kwargs, time_limit, env_id, primitive if trained_on == PRIMITIVE_ID else None
+    )
     return {
         "name": name,
         "env_id": env_id,

@@ -14,6 +14,10 @@ same duration, path and end points (the jerk of ``x(s(t))`` along a straight pat
 
 Used by :class:`dualarm_env.envs.carry.primitive.PrimitiveCarryPolicy`, whose learned policy picks
 the duration ``T`` and ``c`` once per carry from the first observation.
+
+:func:`plateau` is the shape of a primitive's detour along its path parameter: 0 at both ends,
+rising to 1 over the first ``width`` of the path by the quintic smoothstep, level, and falling
+again over the last ``width``; C2 in ``s``, with zero slope and curvature at both ends.
 """
 
 from __future__ import annotations
@@ -23,7 +27,7 @@ from scipy.interpolate import BSpline
 
 from dualarm_env.exceptions import InvalidInput
 
-__all__ = ["DEGREE", "KNOTS", "QUINTIC_INNER", "QUINTIC_JERK_COST", "SplineTimeLaw"]
+__all__ = ["DEGREE", "KNOTS", "QUINTIC_INNER", "QUINTIC_JERK_COST", "SplineTimeLaw", "plateau"]
 
 DEGREE = 5
 #: The clamped knot vector on [0, 1]: three interior knots.
@@ -88,3 +92,23 @@ def _quintic_inner() -> np.ndarray:
 
 #: The free control points at which :class:`SplineTimeLaw` is the quintic (minimum-jerk) law.
 QUINTIC_INNER = _quintic_inner()
+
+
+def plateau(s: float, width: float) -> tuple[float, float, float]:
+    """``(b, db/ds, d2b/ds2)`` of the plateau at ``s`` in [0, 1] (module docstring), ``width`` in (0, 0.5].
+
+    ``b = S(s / width)`` on ``[0, width]``, 1 between, ``S((1 - s) / width)`` on ``[1 - width, 1]``,
+    with ``S(x) = 10 x^3 - 15 x^4 + 6 x^5``; ``width = 0.5``: one smooth bump, its top at ``s = 0.5``.
+    """
+    if not (0.0 < width <= 0.5):
+        raise InvalidInput(f"plateau width must be in (0, 0.5], got {width!r}")
+    if s <= 0.0 or s >= 1.0:
+        return 0.0, 0.0, 0.0
+    if width < s < 1.0 - width:
+        return 1.0, 0.0, 0.0
+    rising = s <= width
+    x = (s if rising else 1.0 - s) / width
+    b = x**3 * (10.0 + x * (-15.0 + 6.0 * x))
+    db = 30.0 * x**2 * (1.0 - x) ** 2 / width
+    ddb = 60.0 * x * (1.0 - x) * (1.0 - 2.0 * x) / width**2
+    return b, (db if rising else -db), ddb

@@ -1,30 +1,49 @@
 """The carry as a movement primitive: a policy picks the primitive's parameters once per carry.
 
-The primitive (:class:`PrimitiveCarryPolicy`) carries the bar along the geodesic from its pose
-at the first observation to the observed goal pose (position on the straight line, rotation by
-slerp: :class:`~dualarm_env.planning.trajectory.PoseInterpolator`) with the time law
-``s(t / T)`` of a :class:`~dualarm_env.planning.primitive.SplineTimeLaw`, and tracks it in
-``object`` mode as the Cartesian quintic does: twist = reference twist + ``pose_gain`` (5 1/s)
-times the pose error, over ``max_object_speed`` / ``max_object_angular_speed``, clipped to
-[-1, 1]. After ``T`` it holds the goal pose. No planner picks ``T`` or the law: the
-:func:`decode` of a 4-D action does,
+The primitive (:class:`PrimitiveCarryPolicy`) carries the bar from its pose at the first
+observation to the observed goal pose along the geodesic (position on the straight line,
+rotation by slerp: :class:`~dualarm_env.planning.trajectory.PoseInterpolator`), optionally bent by
+a detour, with the time law ``s(t / T)`` of a
+:class:`~dualarm_env.planning.primitive.SplineTimeLaw`, and tracks it in ``object`` mode as the
+Cartesian quintic does: twist = reference twist + ``pose_gain`` (5 1/s) times the pose error,
+over ``max_object_speed`` / ``max_object_angular_speed``, clipped to [-1, 1]. After ``T`` it
+holds the goal pose. No planner picks ``T``, the law or the detour: the :func:`decode` of the
+action does,
 
     T = t_min + (a[0] + 1) / 2 (t_max - t_min)   [s]   (t_min 0.4 s, t_max 2.5 s)
     c = 0.5 + 0.5 a[1:4]                         the law's free control points, in [0, 1]
+    d = detour_max a[4:7]                        [m] the detour's offset (world frame; detour_max 0.1 m)
+    w = 0.1 + 0.2 (a[7] + 1)                     the detour's ramp width, in [0.1, 0.5] of the path
 
 (``a = 0``: T = 1.45 s and c = (0.5, 0.5, 0.5), a law with 3.8 times the minimum-jerk RMS jerk;
-the quintic is c = (0.094, 0.5, 0.906)). With every control point in [0, 1], s stays in [0, 1]
-(a B-spline lies in the convex hull of its control points): the primitive never leaves the path.
+the quintic is c = (0.094, 0.5, 0.906); no detour, the straight line). With every control point
+in [0, 1], s stays in [0, 1] (a B-spline lies in the convex hull of its control points).
+
+Two forms beyond the straight carry, for the tasks where it cannot succeed:
+
+* ``detour=True`` (action 8-D, :func:`action_size`): the reference position is
+  ``p(s) = line(s) + plateau(s, w) d``, the line displaced by ``d`` over the middle of the path
+  (:func:`~dualarm_env.planning.primitive.plateau`: 0 at both ends, up to 1 over the first
+  fraction ``w`` of the path by the quintic smoothstep, level, down over the last ``w``), with
+  reference velocity ``(line'(s) + plateau'(s) d) ds/dt``. The obstacle task's post is passed by
+  lifting the bar over it (``d`` up), as its via-point planner does, without stopping at the via
+  points.
+* ``follow_goal=True``: the path's end is the goal observed at each control step, not the goal at
+  the start (goal adaptation, as in dynamic movement primitives, Ijspeert et al. 2013): reference
+  pose ``(p0 + s (g(t) - p0), slerp(q0, q_g(t), s))``, reference twist the path's plus ``s`` times
+  the goal's own twist where the task observes it (the moving-goal task's ``goal_lin_vel``,
+  ``goal_ang_vel``; the angular part is exact when the two rotations share an axis, the pose
+  feedback takes up the rest). One decision per episode: the moving goal is followed, not replanned.
 
 ``DualArmCarryPrimitive-v0`` (:class:`DualArmCarryPrimitiveEnv`) is the episodic task a learner
 is trained on (the BBRL set-up of Otto et al. 2023: one decision per carry): ``reset`` is the
 carry task's reset (same seeds, same observation); ``step(a)`` runs the primitive ``decode(a)`` in
 an ``object``-mode carry env until the carry ends (success: at rest at the goal; a broken grasp;
 a collision; the time limit: ``terminated=True``, the carry's time limit included, since the
-episode's decisions are over) or the observed goal changes (the waypoint task's next waypoint,
-``terminated=False``: the next step's primitive starts there, from rest), and returns the last
-observation and the reward below. Reward of a step (a segment, from its first to its last
-control step):
+episode's decisions are over) or, without ``follow_goal``, the observed goal changes (the
+waypoint task's next waypoint, ``terminated=False``: the next step's primitive starts there, from
+rest), and returns the last observation and the reward below. Reward of a step (a segment, from
+its first to its last control step):
 
     reached:  1 - time_weight * segment time [s] - jerk_weight * (min(jerk_ratio, 6) - 1)
     failure: -1 - min(final_pos_error / 0.1 m, 1)
@@ -36,106 +55,192 @@ the same time, so a slow settle after T costs too. ``info``: ``is_success`` (the
 last goal reached), ``time_to_success`` [s] (the segment's time when it reached its goal, else
 None), ``jerk_ratio`` (None below 4 samples), ``duration`` T [s], ``law_jerk_ratio`` (the
 command's: the law's RMS jerk over the minimum-jerk law's), ``steps`` (the segment's control
-steps), ``grasp_broken``, ``pos_error`` [m]. ``carry_id`` (default ``DualArmCarry-v0``) is the
-carry task to wrap, any task of the suite whose goal holds still while the bar moves to it
-(:data:`CARRY_IDS`: the default, hard, heavy, disturbance and waypoint tasks; one step per
-carry, three on the waypoint task); the other keyword arguments go to it (its ``action_mode``
-must be ``object``).
+steps), ``grasp_broken``, ``collisions`` (the carry's ``collision_count``), ``pos_error`` [m]. ``carry_id`` (default ``DualArmCarry-v0``) is the
+carry task to wrap, any task of the suite (:data:`CARRY_IDS`; the moving-goal task only with
+``follow_goal=True``, since its goal changes at every step while it moves; one step per carry,
+three on the waypoint task without ``follow_goal``); the other keyword arguments go to it (its
+``action_mode`` must be ``object``).
 
 At evaluation, :func:`primitive_policy` turns a trained model into a per-step policy of the
-ordinary ``DualArmCarry-v0`` (``object`` mode): the benchmark's episodes then measure it like any
-other policy.
+ordinary carry env (``object`` mode): the benchmark's episodes then measure it like any other policy.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
 
 from dualarm_env.common.metrics import jerk_ratio
-from dualarm_env.envs.carry.layout import OBS_GOAL_POSE
-from dualarm_env.envs.carry.scripted import QuinticCartesianPolicy
+from dualarm_env.common.transforms import quat_conj, quat_log, quat_mul
+from dualarm_env.envs.carry.layout import OBS, OBS_GOAL_POSE
+from dualarm_env.envs.carry.scripted import QuinticCartesianPolicy, task_obs_slices
 from dualarm_env.exceptions import InvalidInput
-from dualarm_env.planning.primitive import SplineTimeLaw
+from dualarm_env.planning.primitive import SplineTimeLaw, plateau
+from dualarm_env.planning.trajectory import PoseInterpolator
 
 __all__ = [
     "ACTION_SIZE",
+    "DETOUR_ACTION_SIZE",
     "CARRY_IDS",
+    "DETOUR_MAX",
     "PRIMITIVE_ARGS",
     "PRIMITIVE_ID",
     "DualArmCarryPrimitiveEnv",
+    "Primitive",
     "PrimitiveCarryPolicy",
+    "action_size",
     "decode",
     "primitive_policy",
 ]
 
 #: The primitive's parameters: the duration and the three free control points of the law.
 ACTION_SIZE = 4
+#: With ``detour=True``: and the detour's offset (3) and ramp width (1).
+DETOUR_ACTION_SIZE = 8
 #: The registered id of the episodic task.
 PRIMITIVE_ID = "DualArmCarryPrimitive-v0"
 #: The episodic env's own arguments (the rest go to the carry env); what a trained model's
 #: per-step policy needs of them: :func:`primitive_policy`'s keywords.
-PRIMITIVE_ARGS = ("time_weight", "jerk_weight", "pose_gain", "t_min", "t_max", "carry_id")
-#: The carry tasks the primitive can wrap: those whose goal holds still while the bar moves to it.
+PRIMITIVE_ARGS = (
+    "time_weight",
+    "jerk_weight",
+    "pose_gain",
+    "t_min",
+    "t_max",
+    "carry_id",
+    "detour",
+    "detour_max",
+    "follow_goal",
+)
+#: The carry tasks the primitive can wrap (the moving-goal task with ``follow_goal=True`` only).
 CARRY_IDS = (
     "DualArmCarry-v0",
     "DualArmCarryHard-v0",
     "DualArmCarryHeavy-v0",
     "DualArmCarryDisturbance-v0",
     "DualArmCarryWaypoints-v0",
+    "DualArmCarryObstacle-v0",
+    "DualArmCarryMovingGoal-v0",
 )
+_MOVING_GOAL = "DualArmCarryMovingGoal-v0"
 T_MIN, T_MAX = 0.4, 2.5  # [s]
+DETOUR_MAX = 0.1  # [m] the detour offset's largest component
+WIDTH_RANGE = (0.1, 0.5)  # the detour's ramp width, a fraction of the path
 
 
-def decode(a, t_min: float = T_MIN, t_max: float = T_MAX) -> tuple[float, SplineTimeLaw]:
-    """The primitive ``(T [s], law)`` of an action ``a`` in [-1, 1]^4 (clipped; see the module docstring)."""
+class Primitive(NamedTuple):
+    """One primitive: duration ``T`` [s], time law, detour offset ``offset`` (3,) [m] or None
+    (the straight line) and the detour's ramp ``width`` (a fraction of the path)."""
+
+    T: float
+    law: SplineTimeLaw
+    offset: np.ndarray | None = None
+    width: float = 0.5
+
+
+def action_size(detour: bool = False) -> int:
+    """The primitive's action size: 4, or 8 with a detour."""
+    return DETOUR_ACTION_SIZE if detour else ACTION_SIZE
+
+
+def decode(
+    a, t_min: float = T_MIN, t_max: float = T_MAX, detour: bool = False, detour_max: float = DETOUR_MAX
+) -> Primitive:
+    """The :class:`Primitive` of an action ``a`` in [-1, 1]^4 (or ^8 with ``detour``; clipped; see
+    the module docstring)."""
+    n = action_size(detour)
     a = np.asarray(a, dtype=float).reshape(-1)
-    if a.shape != (ACTION_SIZE,) or not np.all(np.isfinite(a)):
-        raise InvalidInput(f"primitive action: expected {ACTION_SIZE} finite numbers, got {a!r}")
+    if a.shape != (n,) or not np.all(np.isfinite(a)):
+        raise InvalidInput(f"primitive action: expected {n} finite numbers, got {a!r}")
     a = np.clip(a, -1.0, 1.0)
     T = t_min + 0.5 * (a[0] + 1.0) * (t_max - t_min)
-    return float(T), SplineTimeLaw(0.5 + 0.5 * a[1:])
+    law = SplineTimeLaw(0.5 + 0.5 * a[1:4])
+    if not detour:
+        return Primitive(float(T), law)
+    lo, hi = WIDTH_RANGE
+    return Primitive(float(T), law, detour_max * a[4:7], float(lo + 0.5 * (a[7] + 1.0) * (hi - lo)))
 
 
 class PrimitiveCarryPolicy(QuinticCartesianPolicy):
     """The primitive as a per-step policy of an ``object``-mode carry env.
 
-    ``choose(obs) -> (T [s], law)`` is called on each episode's first observation and whenever
-    the observed goal changes (the waypoint task's next waypoint); the plan is the geodesic from
-    the bar's pose to the goal's with that duration and time law.
+    ``choose(obs) -> Primitive`` (or ``(T [s], law)``) is called on each episode's first
+    observation and, without ``follow_goal``, whenever the observed goal changes (the waypoint
+    task's next waypoint); the plan runs from the bar's pose to the goal's with that duration,
+    time law and detour; with ``follow_goal`` its end is the goal observed at each step.
     """
 
     supported_modes: tuple[str, ...] = ("object",)
 
-    def __init__(self, env, choose: Callable[[np.ndarray], tuple[float, SplineTimeLaw]], pose_gain: float = 5.0):
-        super().__init__(env, pose_gain=pose_gain, replan_on_goal_change=True)
+    def __init__(
+        self,
+        env,
+        choose: Callable[[np.ndarray], Primitive | tuple],
+        pose_gain: float = 5.0,
+        follow_goal: bool = False,
+    ):
+        if not isinstance(follow_goal, (bool, np.bool_)):
+            raise InvalidInput(f"follow_goal must be True or False, got {follow_goal!r}")
+        super().__init__(env, pose_gain=pose_gain, replan_on_goal_change=not follow_goal)
         self.choose = choose
+        self.follow_goal = bool(follow_goal)
+        task = task_obs_slices(env)
+        self._goal_twist = (task["goal_lin_vel"], task["goal_ang_vel"]) if "goal_lin_vel" in task else None
 
     def plan(self, obs):
         plan = super().plan(obs)  # the geodesic to the goal (its speed-rule duration replaced)
-        plan["T"], plan["law"] = self.choose(obs)
+        prim = Primitive(*self.choose(obs))
+        plan["T"], plan["law"], plan["prim"] = prim.T, prim.law, prim
         return plan
 
     def _time_scaling(self, plan, t: float) -> tuple[float, float, float]:
         return plan["law"].at(plan["T"], t)
 
+    def _object_twist(self, obs, plan, t) -> np.ndarray:
+        prim: Primitive = plan["prim"]
+        if prim.offset is None and not self.follow_goal:
+            return super()._object_twist(obs, plan, t)  # the straight carry to a fixed goal
+        s, sd, _ = prim.law.at(prim.T, min(max(t, 0.0), prim.T))
+        interp = plan["interp"]
+        if self.follow_goal:
+            interp = PoseInterpolator(interp.p0, interp.quat0, obs[OBS["goal_pos"]], obs[OBS["goal_quat"]])
+        ref = interp(s, sd)
+        pos, lin, ang = ref.pos, ref.lin_vel, ref.ang_vel
+        if self.follow_goal and self._goal_twist is not None:
+            lin, ang = lin + s * obs[self._goal_twist[0]], ang + s * obs[self._goal_twist[1]]
+        if prim.offset is not None:
+            b, db, _ = plateau(s, prim.width)
+            pos, lin = pos + b * prim.offset, lin + (db * sd) * prim.offset
+        p, q = obs[OBS["object_pos"]], obs[OBS["object_quat"]]
+        rot_err = quat_log(quat_mul(ref.quat, quat_conj(q / np.linalg.norm(q))))  # world-frame rotation vector
+        return np.concatenate([lin + self.pose_gain * (pos - p), ang + self.pose_gain * rot_err])
+
 
 def primitive_policy(
-    env, model, pose_gain: float = 5.0, t_min: float = T_MIN, t_max: float = T_MAX, **_: Any
+    env,
+    model,
+    pose_gain: float = 5.0,
+    t_min: float = T_MIN,
+    t_max: float = T_MAX,
+    detour: bool = False,
+    detour_max: float = DETOUR_MAX,
+    follow_goal: bool = False,
+    **_: Any,
 ) -> PrimitiveCarryPolicy:
     """A trained model of ``DualArmCarryPrimitive-v0`` (anything with SB3's ``predict`` on raw
     observations, e.g. :class:`dualarm_env.learning.loading.LoadedPolicy`) acting, deterministically,
-    in the ``object``-mode carry ``env``; ``pose_gain``, ``t_min``, ``t_max``: those it was trained
-    with (the reward's weights, also accepted, play no part here)."""
+    in the ``object``-mode carry ``env``; ``pose_gain``, ``t_min``, ``t_max``, ``detour``,
+    ``detour_max``, ``follow_goal``: those it was trained with (the reward's weights and the
+    carry id, also accepted, play no part here)."""
 
-    def choose(obs: np.ndarray) -> tuple[float, SplineTimeLaw]:
+    def choose(obs: np.ndarray) -> Primitive:
         a, _ = model.predict(obs, deterministic=True)
-        return decode(a, t_min, t_max)
+        return decode(a, t_min, t_max, detour, detour_max)
 
-    return PrimitiveCarryPolicy(env, choose, pose_gain=pose_gain)
+    return PrimitiveCarryPolicy(env, choose, pose_gain=pose_gain, follow_goal=follow_goal)
 
 
 class DualArmCarryPrimitiveEnv(gym.Env):
@@ -151,6 +256,9 @@ class DualArmCarryPrimitiveEnv(gym.Env):
         t_min: float = T_MIN,
         t_max: float = T_MAX,
         carry_id: str = "DualArmCarry-v0",
+        detour: bool = False,
+        detour_max: float = DETOUR_MAX,
+        follow_goal: bool = False,
         **env_kwargs: Any,
     ):
         def number(x) -> bool:
@@ -159,6 +267,11 @@ class DualArmCarryPrimitiveEnv(gym.Env):
         for name, v in (("time_weight", time_weight), ("jerk_weight", jerk_weight), ("pose_gain", pose_gain)):
             if not (number(v) and v >= 0):
                 raise InvalidInput(f"{name} must be a finite number >= 0, got {v!r}")
+        if not (number(detour_max) and 0 < detour_max <= 0.3):
+            raise InvalidInput(f"detour_max must be a number in (0, 0.3] [m], got {detour_max!r}")
+        for name, v in (("detour", detour), ("follow_goal", follow_goal)):
+            if not isinstance(v, (bool, np.bool_)):
+                raise InvalidInput(f"{name} must be True or False, got {v!r}")
         if not (number(t_min) and number(t_max) and 0 < t_min < t_max):
             raise InvalidInput(f"t_min, t_max: expected 0 < t_min < t_max [s], got {t_min!r}, {t_max!r}")
         if env_kwargs.setdefault("action_mode", "object") != "object":
@@ -169,15 +282,23 @@ class DualArmCarryPrimitiveEnv(gym.Env):
         self.t_min, self.t_max = float(t_min), float(t_max)
         if carry_id not in CARRY_IDS:
             raise InvalidInput(f"carry_id must be one of {', '.join(CARRY_IDS)}, got {carry_id!r}")
+        if carry_id == _MOVING_GOAL and not follow_goal:
+            raise InvalidInput(
+                f"on {_MOVING_GOAL} the goal changes at every step while it moves: the primitive must follow "
+                "it (follow_goal=True)"
+            )
+        self.detour, self.detour_max, self.follow_goal = bool(detour), float(detour_max), bool(follow_goal)
         self.carry = gym.make(carry_id, **env_kwargs)
         self.observation_space = self.carry.observation_space
-        self.action_space = gym.spaces.Box(-1.0, 1.0, (ACTION_SIZE,), np.float32)
-        self._primitive: tuple[float, SplineTimeLaw] | None = None
-        self.policy = PrimitiveCarryPolicy(self.carry, lambda obs: self._chosen(), pose_gain=pose_gain)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (action_size(self.detour),), np.float32)
+        self._primitive: Primitive | None = None
+        self.policy = PrimitiveCarryPolicy(
+            self.carry, lambda obs: self._chosen(), pose_gain=pose_gain, follow_goal=self.follow_goal
+        )
         self._obs: np.ndarray | None = None
         self._start = True
 
-    def _chosen(self) -> tuple[float, SplineTimeLaw]:
+    def _chosen(self) -> Primitive:
         assert self._primitive is not None
         return self._primitive
 
@@ -190,7 +311,7 @@ class DualArmCarryPrimitiveEnv(gym.Env):
     def step(self, action):
         if self._obs is None:
             raise InvalidInput(f"{PRIMITIVE_ID}: step() before reset() (or after the episode ended)")
-        self._primitive = T, law = decode(action, self.t_min, self.t_max)
+        self._primitive = prim = decode(action, self.t_min, self.t_max, self.detour, self.detour_max)
         obs, steps, info = self._obs, 0, {}
         goal = obs[OBS_GOAL_POSE].copy()
         data = self.carry.unwrapped.data  # type: ignore[attr-defined]
@@ -202,7 +323,7 @@ class DualArmCarryPrimitiveEnv(gym.Env):
             obs, _, terminated, truncated, info = self.carry.step(a)
             q.append(data.qpos[:12].copy())
             steps += 1
-            if terminated or truncated or not np.array_equal(obs[OBS_GOAL_POSE], goal):
+            if terminated or truncated or (not self.follow_goal and not np.array_equal(obs[OBS_GOAL_POSE], goal)):
                 break
         dt = float(self.carry.unwrapped.dt)  # type: ignore[attr-defined]
         ended = terminated or truncated
@@ -218,10 +339,11 @@ class DualArmCarryPrimitiveEnv(gym.Env):
             is_success=bool(info["is_success"]),
             time_to_success=steps * dt if reached else None,
             jerk_ratio=ratio,
-            duration=T,
-            law_jerk_ratio=law.jerk_ratio(),
+            duration=prim.T,
+            law_jerk_ratio=prim.law.jerk_ratio(),
             steps=steps,
             grasp_broken=bool(info["grasp_broken"]),
+            collisions=int(info["collision_count"]),
             pos_error=float(info["pos_error"]),
         )
         return obs, float(reward), ended, False, out

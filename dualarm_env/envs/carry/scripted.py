@@ -38,7 +38,14 @@ from dualarm_env.planning.trajectory import PoseInterpolator, quintic_time_scali
 from dualarm_env.robot import kinematics as K
 from dualarm_env.robot import model as M
 
-__all__ = ["OBS", "QuinticJointPolicy", "QuinticCartesianPolicy", "ViaPointCartesianPolicy", "RandomPolicy"]
+__all__ = [
+    "OBS",
+    "QuinticJointPolicy",
+    "QuinticCartesianPolicy",
+    "ViaPointCartesianPolicy",
+    "RandomPolicy",
+    "task_obs_slices",
+]
 
 
 class _ScriptedPolicy:
@@ -298,6 +305,17 @@ def batch_observations(observation, episode_start, n_obs: int) -> tuple[np.ndarr
     if len(starts) != len(obs):
         raise InvalidInput(f"episode_start must have one entry per observation ({len(obs)}), got {len(starts)}")
     return obs, single, starts
+
+
+def task_obs_slices(env) -> dict[str, slice]:
+    """Name -> slice of the observation of each of the task's own fields (``task_impl.obs_fields``,
+    appended last) of the carry env behind ``env``; empty for a task without any."""
+    fields = getattr(getattr(_single_env(env), "task_impl", None), "obs_fields", ())
+    out, start = {}, _single_env(env).observation_space.shape[0] - sum(f.size for f in fields)
+    for f in fields:
+        out[f.name] = slice(start, start + f.size)
+        start += f.size
+    return out
 
 
 def _single_env(env):
