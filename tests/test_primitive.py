@@ -372,6 +372,30 @@ def test_a_failed_carry_is_penalised_by_its_distance():
     assert not info["is_success"] and info["time_to_success"] is None
     assert reward == pytest.approx(-1 - min(info["pos_error"] / 0.1, 1.0))
     env.close()
+    env = DualArmCarryPrimitiveEnv(max_object_speed=0.005, failure_reward=-5.0)  # a long carry's penalty
+    env.reset(seed=1_000_000)
+    _, reward, _, _, info = env.step(np.zeros(ACTION_SIZE, np.float32))
+    assert reward == pytest.approx(-5 - min(info["pos_error"] / 0.1, 1.0)) and reward <= -5
+    env.close()
+
+
+def test_the_log_jerk_term_is_not_capped():
+    a = np.array([-0.9, 0.9, -0.9, 0.9], np.float32)  # 0.5 s, a rough law: a jerk ratio above the cap
+    rewards = {}
+    for log in (False, True):
+        env = DualArmCarryPrimitiveEnv(jerk_log=log)
+        env.reset(seed=1_000_002)
+        _, rewards[log], _, _, info = env.step(a)
+        env.close()
+    assert info["is_success"] and info["jerk_ratio"] > 6
+    assert rewards[False] == pytest.approx(1 - 0.3 * info["time_to_success"] - 0.3 * 5, abs=1e-12)
+    expect = 1 - 0.3 * info["time_to_success"] - 0.3 * np.log(info["jerk_ratio"])
+    assert rewards[True] == pytest.approx(expect, abs=1e-12)
+    for bad in (float("nan"), "-5", None):
+        with pytest.raises(InvalidInput, match="failure_reward must be a finite number"):
+            DualArmCarryPrimitiveEnv(failure_reward=bad)
+    with pytest.raises(InvalidInput, match="jerk_log must be True or False"):
+        DualArmCarryPrimitiveEnv(jerk_log="yes")
 
 
 def test_on_the_waypoint_task_each_step_is_one_segment_to_the_next_waypoint():

@@ -7,7 +7,8 @@
 #   the moving-goal and obstacle tasks; runs b09_<task>_s<seed> in $RES_RUNS.
 # * movement primitive, `--config ppo_primitive` on DualArmCarryPrimitive-v0 with carry_id=<task>
 #   and t_max=4.0 (6 000 decisions): every task, with detour=true on the obstacle task and
-#   follow_goal=true on the moving-goal task; runs prim_<task>_s<seed> in $PRIM_RUNS.
+#   follow_goal=true on the moving-goal task, and on these two the long carries' reward
+#   (jerk_log=true, failure_reward=-5); runs prim_<task>_s<seed> in $PRIM_RUNS.
 # From a clone's root; results go to $OUT (default out/suite_learned; OUT=results/suite_learned
 # refreshes the committed ones): $OUT/<task id>/ (residual) and $OUT/<task id>/primitive/.
 #   bash tools/suite_learned_study.sh            # train (skips finished runs), then evaluate
@@ -23,7 +24,8 @@ declare -A ID=([hard]=DualArmCarryHard-v0 [heavy]=DualArmCarryHeavy-v0 [disturba
   [moving]=DualArmCarryMovingGoal-v0 [obstacle]=DualArmCarryObstacle-v0 [waypoints]=DualArmCarryWaypoints-v0)
 RESIDUAL_TASKS=${RESIDUAL_TASKS:-"hard heavy disturbance moving obstacle"}
 PRIMITIVE_TASKS=${PRIMITIVE_TASKS:-"hard heavy disturbance waypoints moving obstacle"}
-declare -A PRIM_ARGS=([obstacle]="--env-arg detour=true" [moving]="--env-arg follow_goal=true")
+LONG="--env-arg jerk_log=true --env-arg failure_reward=-5"  # long carries: the primitive env's docstring
+declare -A PRIM_ARGS=([obstacle]="--env-arg detour=true $LONG" [moving]="--env-arg follow_goal=true $LONG")
 
 residual() {  # task seed
   local run="$RES_RUNS/b09_$1_s$2"

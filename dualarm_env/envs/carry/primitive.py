@@ -46,9 +46,14 @@ rest), and returns the last observation and the reward below. Reward of a step (
 its first to its last control step):
 
     reached:  1 - time_weight * segment time [s] - jerk_weight * (min(jerk_ratio, 6) - 1)
-    failure: -1 - min(final_pos_error / 0.1 m, 1)
+    failure:  failure_reward - min(final_pos_error / 0.1 m, 1)
 
-with ``time_weight`` 0.3 1/s and ``jerk_weight`` 0.3; ``jerk_ratio`` is the benchmark's
+with ``time_weight`` 0.3 1/s, ``jerk_weight`` 0.3 and ``failure_reward`` -1. With
+``jerk_log=True`` the jerk term is ``jerk_weight * ln(jerk_ratio)`` instead, not capped (the same
+near a ratio of 1; a detour's ratios run to the hundreds, where the capped term no longer
+tells one from another). On a long carry ``failure_reward`` must lie below every success's
+reward (with the defaults a success slower than 2 s can score below a collision): the
+obstacle and moving-goal trainings use -5. ``jerk_ratio`` is the benchmark's
 (:func:`dualarm_env.common.metrics.jerk_ratio` of both arms' simulated joint angles over the
 segment): its RMS joint jerk over that of the minimum-jerk move between the same joint angles in
 the same time, so a slow settle after T costs too. ``info``: ``is_success`` (the carry's: the
@@ -107,6 +112,8 @@ PRIMITIVE_ID = "DualArmCarryPrimitive-v0"
 PRIMITIVE_ARGS = (
     "time_weight",
     "jerk_weight",
+    "jerk_log",
+    "failure_reward",
     "pose_gain",
     "t_min",
     "t_max",
@@ -252,6 +259,8 @@ class DualArmCarryPrimitiveEnv(gym.Env):
         self,
         time_weight: float = 0.3,
         jerk_weight: float = 0.3,
+        jerk_log: bool = False,
+        failure_reward: float = -1.0,
         pose_gain: float = 5.0,
         t_min: float = T_MIN,
         t_max: float = T_MAX,
@@ -267,9 +276,11 @@ class DualArmCarryPrimitiveEnv(gym.Env):
         for name, v in (("time_weight", time_weight), ("jerk_weight", jerk_weight), ("pose_gain", pose_gain)):
             if not (number(v) and v >= 0):
                 raise InvalidInput(f"{name} must be a finite number >= 0, got {v!r}")
+        if not number(failure_reward):
+            raise InvalidInput(f"failure_reward must be a finite number, got {failure_reward!r}")
         if not (number(detour_max) and 0 < detour_max <= 0.3):
             raise InvalidInput(f"detour_max must be a number in (0, 0.3] [m], got {detour_max!r}")
-        for name, v in (("detour", detour), ("follow_goal", follow_goal)):
+        for name, v in (("detour", detour), ("follow_goal", follow_goal), ("jerk_log", jerk_log)):
             if not isinstance(v, (bool, np.bool_)):
                 raise InvalidInput(f"{name} must be True or False, got {v!r}")
         if not (number(t_min) and number(t_max) and 0 < t_min < t_max):
@@ -279,6 +290,7 @@ class DualArmCarryPrimitiveEnv(gym.Env):
                 f"the primitive drives the bar: action_mode must be 'object', got {env_kwargs['action_mode']!r}"
             )
         self.time_weight, self.jerk_weight = float(time_weight), float(jerk_weight)
+        self.jerk_log, self.failure_reward = bool(jerk_log), float(failure_reward)
         self.t_min, self.t_max = float(t_min), float(t_max)
         if carry_id not in CARRY_IDS:
             raise InvalidInput(f"carry_id must be one of {', '.join(CARRY_IDS)}, got {carry_id!r}")
@@ -330,10 +342,11 @@ class DualArmCarryPrimitiveEnv(gym.Env):
         reached = bool(info["is_success"]) or not ended  # the goal reached: the carry's end or a new goal
         ratio = jerk_ratio(np.asarray(q), dt) if len(q) >= 4 and not np.array_equal(q[0], q[-1]) else None
         if reached:
-            jerk_term = min(ratio if ratio is not None else 1.0, 6.0) - 1.0
+            r = ratio if ratio is not None else 1.0
+            jerk_term = float(np.log(max(r, 1e-6))) if self.jerk_log else min(r, 6.0) - 1.0
             reward = 1.0 - self.time_weight * steps * dt - self.jerk_weight * jerk_term
         else:
-            reward = -1.0 - min(float(info["pos_error"]) / 0.1, 1.0)
+            reward = self.failure_reward - min(float(info["pos_error"]) / 0.1, 1.0)
         self._obs = None if ended else obs
         out = dict(
             is_success=bool(info["is_success"]),
