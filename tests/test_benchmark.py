@@ -245,7 +245,7 @@ def test_unknown_policy_errors_before_running_and_lists_the_valid_names(tmp_path
     monkeypatch.setattr(BO, "run_jobs", lambda *a, **k: pytest.fail("episodes ran"))
     with pytest.raises(
         B.BenchmarkError,
-        match=r"unknown policy 'nope'.*joint, cartesian, via, random, ruckig, ppo_primitive, sac_master",
+        match=r"unknown policy 'nope'.*joint, cartesian, via, random, ruckig, toppra, ppo_primitive, sac_master",
     ):
         B.main(["--policies", "joint,nope", "--out", str(tmp_path / "out")])
     assert not (tmp_path / "out").exists()  # nothing ran, nothing written

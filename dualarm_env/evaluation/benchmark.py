@@ -277,7 +277,7 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "--policies",
         default=None,
-        help="comma-separated: joint, cartesian, via, ruckig, random, shipped learned policies ("
+        help="comma-separated: joint, cartesian, via, ruckig, toppra, random, shipped learned policies ("
         + (", ".join(learned.shipped_policies()) or "none installed")
         + "), or paths to SB3 model zips / run folders (default: joint, cartesian, the shipped ones, random)",
     )

@@ -42,6 +42,7 @@ from dualarm_env.envs.carry.scripted import (
     RandomPolicy,
     ViaPointCartesianPolicy,
 )
+from dualarm_env.envs.carry.toppra_carry import TOPPRACarryPolicy
 from dualarm_env.envs.suite import TASK_SUITE
 from dualarm_env.evaluation.progress import progress_bar
 from dualarm_env.evaluation.task_choice import ENV_ID, bench_env_id
@@ -75,6 +76,8 @@ SCRIPTED: dict[str, tuple[Any, str]] = {
     "random": (RandomPolicy, "master"),
     # Ruckig's jerk-limited online trajectory of the bar's pose (needs the planners extra; not in the default run)
     "ruckig": (RuckigCarryPolicy, "object"),
+    # TOPP-RA: time-optimal along the via-point path under joint limits (planners extra; not in the default run)
+    "toppra": (TOPPRACarryPolicy, "master"),
 }
 
 

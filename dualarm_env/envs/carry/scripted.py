@@ -254,12 +254,18 @@ class ViaPointCartesianPolicy(QuinticCartesianPolicy):
         n = sum(f.size for f in getattr(task, "obs_fields", ()))
         self._task_obs = slice(self.observation_space.shape[0] - n, None)  # the task's entries, last
 
+    def chain(self, obs) -> list[np.ndarray]:
+        """The poses the carry passes from observation ``obs``, as 7-vectors (position [m],
+        unit quaternion): the bar's, the task's via points (none on most tasks), the goal's."""
+        start = np.r_[obs[OBS["object_pos"]], _unit(obs[OBS["object_quat"]])]
+        goal = np.r_[obs[OBS["goal_pos"]], _unit(obs[OBS["goal_quat"]])]
+        via = [] if self._via is None else self._via(start, goal, np.asarray(obs[self._task_obs], float))
+        return [start, *via, goal]
+
     def plan(self, obs):
         if self._via is None:
             return super().plan(obs)
-        start = np.r_[obs[OBS["object_pos"]], _unit(obs[OBS["object_quat"]])]
-        goal = np.r_[obs[OBS["goal_pos"]], _unit(obs[OBS["goal_quat"]])]
-        chain = [start, *self._via(start, goal, np.asarray(obs[self._task_obs], float)), goal]
+        chain = self.chain(obs)
         segments, t0 = [], 0.0
         for a, b in zip(chain[:-1], chain[1:]):
             seg = self._segment(a[:3], a[3:], b[:3], b[3:])
