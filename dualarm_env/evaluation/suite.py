@@ -37,7 +37,7 @@ from dualarm_env.evaluation.task_choice import task_kwargs
 
 __all__ = ["DEFAULT_POLICIES", "SUITE_FIELDS", "suite_rows", "main", "cli"]
 
-DEFAULT_POLICIES = "cartesian,via,ruckig,joint,sac_master_lowpass,sac_residual_smooth2_b09"
+DEFAULT_POLICIES = "cartesian,via,ruckig,toppra,joint,sac_master_lowpass,sac_residual_smooth2_b09"
 SUITE_FIELDS = (
     "task",
     "policy",

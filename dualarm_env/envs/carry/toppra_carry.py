@@ -22,8 +22,9 @@ waypoint task's next waypoint) and drives the env's ``"master"`` action mode:
   5 1/s) over ``max_joint_speed``, clipped to [-1, 1]; the env's closed chain moves the slave.
   After the plan's duration it holds the last waypoint.
 
-A path-based planner: on a goal that moves (``DualArmCarryMovingGoal-v0``) it would replan from
-rest at every step, so it is not run there. Needs the optional ``toppra`` package
+A path-based planner: on a goal that moves (``DualArmCarryMovingGoal-v0``) it replans at every
+step while the goal moves, each plan from rest from the measured angles (TOPP-RA's start rate is
+zero), which the suite measures too (it arrives, slowly and roughly). Needs the optional ``toppra`` package
 (``pip install dualarm-env[planners]``), imported when a policy is built.
 """
 
