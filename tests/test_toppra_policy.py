@@ -133,3 +133,19 @@ def test_the_command_is_the_reference_rate_plus_the_joint_feedback():
     off[OBS["q_left"]] -= 0.01  # 10 mrad behind: joint_gain (5 1/s) times that on top
     np.testing.assert_allclose(policy.act(off, plan, t) * policy.max_joint_speed, qd_ref[:6] + 0.05, atol=1e-12)
     env.close()
+
+
+def test_a_plan_toppra_cannot_time_holds_its_end_and_is_counted(monkeypatch):
+    import toppra.algorithm
+
+    env, policy, obs, _ = _plan("DualArmCarry-v0", 1_000_005)
+    monkeypatch.setattr(toppra.algorithm.TOPPRA, "compute_trajectory", lambda self, *a, **k: None)
+    plan = policy.plan(obs)
+    assert plan["T"] == 0.0 and policy.fallbacks == 1
+    q_ref, qd_ref = policy.reference(plan, 0.3)
+    np.testing.assert_allclose(q_ref, policy.waypoints(obs)[-1], atol=1e-12)  # the goal's angles
+    assert not qd_ref.any()
+    still = obs.copy()
+    still[OBS["goal_pos"]], still[OBS["goal_quat"]] = obs[OBS["object_pos"]], obs[OBS["object_quat"]]
+    assert policy.plan(still)["T"] == 0.0 and policy.fallbacks == 1  # at the goal: held, not a failure
+    env.close()

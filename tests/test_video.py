@@ -113,7 +113,8 @@ def test_labels_are_drawn():
 
 def test_unknown_policy_is_an_error_listing_the_names(tmp_path):
     with pytest.raises(
-        V.VideoError, match=r"unknown policy 'nope'.*joint, cartesian, via, random, ruckig, toppra, ppo_primitive, sac_master"
+        V.VideoError,
+        match=r"unknown policy 'nope'.*joint, cartesian, via, random, ruckig, toppra, ppo_primitive, sac_master",
     ):
         V.main(["--policy", "nope", "--out", str(tmp_path / "x.mp4")])
     with pytest.raises(V.VideoError, match=r"listed twice in --compare"):

@@ -20,7 +20,9 @@ waypoint task's next waypoint) and drives the env's ``"master"`` action mode:
   this is the time baseline along a path, as Ruckig is the jerk-limited one in free space.
 * **Command.** The master arm's joint rates ``qd_ref(t) + joint_gain (q_ref(t) - q)`` (joint_gain
   5 1/s) over ``max_joint_speed``, clipped to [-1, 1]; the env's closed chain moves the slave.
-  After the plan's duration it holds the last waypoint.
+  After the plan's duration it holds the last waypoint; so does a plan whose path is shorter
+  than :data:`MIN_PATH` or that TOPP-RA cannot parameterise (numerically uncontrollable, seen on
+  short replans toward a moving goal; counted in ``fallbacks``): the joint feedback moves it there.
 
 A path-based planner: on a goal that moves (``DualArmCarryMovingGoal-v0``) it replans at every
 step while the goal moves, each plan from rest from the measured angles (TOPP-RA's start rate is
@@ -39,10 +41,12 @@ from dualarm_env.envs.carry.tasks import hold
 from dualarm_env.exceptions import InvalidInput
 from dualarm_env.planning.trajectory import PoseInterpolator
 
-__all__ = ["TOPPRACarryPolicy", "DEFAULT_LIMITS"]
+__all__ = ["TOPPRACarryPolicy", "DEFAULT_LIMITS", "MIN_PATH"]
 
 #: The default limits [rad/s, rad/s^2], per joint of both arms.
 DEFAULT_LIMITS: dict[str, float] = {"max_joint_velocity": 0.5, "max_joint_acceleration": 3.0}
+#: [rad] a path shorter than this (the joint distance summed over its waypoints) is held, not timed
+MIN_PATH = 1e-4
 
 
 def _positive(name: str, x, unit: str) -> float:
@@ -80,8 +84,10 @@ class TOPPRACarryPolicy(ViaPointCartesianPolicy):
             raise ImportError(
                 "TOPPRACarryPolicy needs the toppra package: pip install 'dualarm-env[planners]'"
             ) from exc
-        toppra.setup_logging("WARNING")
+        toppra.setup_logging("ERROR")  # a failed parameterisation is counted in ``fallbacks`` instead
         self._ta = toppra
+        #: plans TOPP-RA could not parameterise (a badly conditioned path), held at their end instead
+        self.fallbacks = 0
 
     def waypoints(self, obs) -> np.ndarray:
         """Both arms' joint angles (n, 12) [rad] holding the sampled poses of the via-point path from ``obs``."""
@@ -103,7 +109,7 @@ class TOPPRACarryPolicy(ViaPointCartesianPolicy):
         gap = np.linalg.norm(np.diff(q, axis=0), axis=1)
         keep = np.r_[True, gap > 1e-9]  # the spline needs increasing knots
         q, gap = q[keep], np.r_[0.0, gap][keep]
-        if len(q) < 2:  # already there
+        if float(np.sum(gap)) < MIN_PATH:  # already there: hold
             return dict(T=0.0, traj=None, q_end=q[-1])
         ss = np.cumsum(gap) / np.sum(gap)
         path = ta.SplineInterpolator(ss, q)
@@ -112,8 +118,9 @@ class TOPPRACarryPolicy(ViaPointCartesianPolicy):
             ta.constraint.JointAccelerationConstraint(np.full(12, self.max_joint_acceleration)),
         ]
         traj = ta.algorithm.TOPPRA(limits, path, parametrizer="ParametrizeConstAccel").compute_trajectory(0.0, 0.0)
-        if traj is None:
-            raise RuntimeError("TOPP-RA found no feasible parameterisation of the carry's path")
+        if traj is None:  # numerically uncontrollable (seen on short replans toward a moving goal): hold the end
+            self.fallbacks += 1
+            return dict(T=0.0, traj=None, q_end=q[-1])
         return dict(T=float(traj.duration), traj=traj, q_end=q[-1])
 
     def reference(self, plan, t: float) -> tuple[np.ndarray, np.ndarray]:
