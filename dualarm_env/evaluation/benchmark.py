@@ -3,7 +3,7 @@
 Usage (from any directory, after ``pip install dualarm-env[train]``; ``python -m
 dualarm_env.evaluation.benchmark`` and, in a clone, ``python train/benchmark.py`` work the same)::
 
-    dualarm-benchmark                                          # every policy, 100 episodes each -> out/benchmark
+    dualarm-benchmark                                          # joint, cartesian, shipped, random; 100 each -> out/benchmark
     dualarm-benchmark --policies sac_master_lowpass,joint --episodes 20 --task hard
     dualarm-benchmark --policies joint,runs/my_run/model.zip --mass 0.45 --com-offset 0 0.01 0
     dualarm-benchmark --ablation                               # constraint projection on / off
@@ -240,12 +240,13 @@ PROG = "dualarm-benchmark"
 # Command line
 # ---------------------------------------------------------------------------------------------
 DESCRIPTION = """\
-Benchmark scripted against learned policies on DualArmCarry-v0: success, accuracy, smoothness
+Benchmark scripted against learned policies on DualArmCarry-v0 (or a task of the suite, --task): success, accuracy, smoothness
 and internal forces, on the same held-out episodes for every policy."""
 #: The end of --help: plain text for users (the module docstring is the developer's reference).
 EPILOG = f"""\
 examples:
-  {PROG}                      every policy, 100 episodes each, into out/benchmark
+  {PROG}                      joint, cartesian, the shipped learned policies and random,
+                                         100 episodes each, into out/benchmark
   {PROG} --policies sac_master_lowpass,joint --episodes 20 --task hard
   {PROG} --policies joint,runs/my_run/model.zip --mass 0.45 --com-offset 0 0.01 0
   {PROG} --ablation           the constraint projection on and off
@@ -253,9 +254,12 @@ examples:
   {PROG} --frontier           also the planners at fixed durations: the time-jerk trade-off
   {PROG} --out results/benchmark   in a clone: refresh the committed results
 
-policies: joint (quintic in joint space), cartesian (quintic on the bar's pose), random, a
-shipped learned policy by name, a planner with a fixed or scaled duration (cartesian@1.2s,
-cartesian@x0.8), or your own SB3 model: a .zip or a run folder of dualarm-train or
+policies: joint (quintic in joint space), cartesian (quintic on the bar's pose), via
+(Cartesian quintics replanned when the goal changes, through a task's via points), ruckig
+(Ruckig's jerk-limited online trajectory of the bar's pose), toppra (TOPP-RA along the
+via-point path; ruckig and toppra need the [planners] extra), random, a shipped learned
+policy by name, a planner with a fixed or scaled duration (cartesian@1.2s, cartesian@x0.8),
+or your own SB3 model: a .zip or a run folder of dualarm-train or
 rl-baselines3-zoo. Every policy gets the same episodes: episode i is seeded with
 {SEED_BASE} + i (--seed-base).
 
@@ -289,7 +293,7 @@ def _parser() -> argparse.ArgumentParser:
         "--action-mode",
         default=None,
         choices=ACTION_MODES,
-        help="action mode of the scripted policies (default: joint master, cartesian object, random master)",
+        help="action mode of the scripted policies (default: joint master, cartesian object, via object, ruckig object, toppra master, random master)",
     )
     add_task_argument(ap)
     ap.add_argument("--mass", type=float, default=None, help="fixed payload mass [kg] for every episode")

@@ -57,9 +57,9 @@ SUITE_FIELDS = (
 
 PROG = "dualarm-suite"
 EXAMPLES = f"""examples:
-  {PROG}                                   every task, the scripted baselines, 100 episodes, into out/suite
+  {PROG}                                   every task, the scripted baselines and two shipped learned policies, 100 episodes, into out/suite
   {PROG} --tasks DualArmCarryHeavy-v0,DualArmCarryWaypoints-v0 --episodes 20
-  {PROG} --policies cartesian,runs/my_run   add your own SB3 run folder (its spaces must fit each task)
+  {PROG} --policies cartesian,runs/my_run   only these: a planner and your SB3 run folder (its spaces must fit each task)
   {PROG} --out results/suite              in a clone: refresh the committed results
 """
 

@@ -14,7 +14,8 @@ waypoint task's next waypoint) and drives the env's ``"master"`` action mode:
 * **Time law.** TOPP-RA (Pham & Pham, "A New Approach to Time-Optimal Path Parameterization
   based on Reachability Analysis", IEEE T-RO 2018; the ``toppra`` package): the fastest
   rest-to-rest parameterisation of that path with every joint's speed at most ``max_joint_velocity``
-  (default 0.5 rad/s, half the env's ``max_joint_speed``, the quintics' speed rule) and its
+  (default 0.5 rad/s: the quintics' speed rule, half of ``max_joint_speed``, on the default env's
+  1 rad/s; a fixed limit, not scaled with a task's ``max_joint_speed``) and its
   acceleration at most ``max_joint_acceleration`` (3 rad/s^2), both arms' joints included. The
   acceleration is piecewise constant (bang-bang between the limits), so the jerk is not limited:
   this is the time baseline along a path, as Ruckig is the jerk-limited one in free space.

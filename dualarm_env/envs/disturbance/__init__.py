@@ -10,8 +10,9 @@ __all__ = ["DualArmCarryDisturbanceEnv", "DisturbanceTask"]
 
 
 class DualArmCarryDisturbanceEnv(DualArmCarryEnv):
-    """:class:`~dualarm_env.envs.carry.env.DualArmCarryEnv` with :class:`DisturbanceTask`: three
-    seeded wrench pushes on the bar (5-15 N, 0.2-1 N m, 0.2-1 s each, starting 0.2-3 s into the
-    episode), unobserved; success is at rest at the goal, as in the carry."""
+    """:class:`~dualarm_env.envs.carry.env.DualArmCarryEnv` with :class:`DisturbanceTask`: two
+    seeded wrench pushes on the bar (5-15 N, 0.1-0.5 N m, 0.1-0.5 s each) and one load that stays
+    (5-10 N, 0.1-0.3 N m), each starting at U(0.1, 1.5) s into the episode, unobserved; success is
+    at rest at the goal, as in the carry."""
 
     task_class = DisturbanceTask

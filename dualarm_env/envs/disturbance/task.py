@@ -20,10 +20,10 @@ What this task changes from the carry task (:class:`~dualarm_env.envs.carry.task
   bar's pose and velocity and the grasp wrenches it causes.
 * **Success.** As in the carry task: at rest at the goal, the load still on.
 
-The position servos hold the arms' joint reference, so a short push moves the held bar only
-while it lasts; the lasting load moves it by centimetres for good (the success tolerance is
-1 cm): a plan that does not look at the bar (the joint quintic) ends off the goal, one that
-feeds back the bar's pose brings it there (docs/details.md, "Task suite").
+The position servos hold the arms' joint reference stiffly, so a short push moves the held bar
+only while it lasts and the lasting load moves it by less than the 1 cm success tolerance: a plan
+that does not look at the bar (the joint quintic) still ends at the goal. What fails is the grasp:
+a push that meets a carry's peak grasp force can break it (docs/details.md, "Task suite").
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ What this task changes from the carry task (:class:`~dualarm_env.envs.carry.task
 * **Start, goal and post** come from a shipped table of :data:`TABLE_SIZE` triples,
   ``dualarm_env/assets/task_poses_obstacle.npz``, built from the ``hard`` preset's holdable poses
   (``python -m dualarm_env.envs.obstacle.task`` rebuilds it): start and goal at least
-  :data:`MIN_DX` apart along x and at most :data:`MAX_DY` along y; the post under the middle
+  :data:`MIN_DX` apart along x, at most :data:`MAX_DY` along y and :data:`MAX_DZ` along z; the post under the middle
   of the straight path, its top :data:`PENETRATION` above the bottom of the bar's middle there,
   so the straight-line carry hits it; clear of the bar at the start and at the goal by
   :data:`CLEARANCE`; and a detour (:func:`detour`: rise to :func:`clear_height` before the
