@@ -130,21 +130,26 @@ def test_decode_maps_the_action_box_onto_duration_and_control_points():
 
 
 # --------------------------------------------------------------------------------------- the policy
+def _assert_same_actions(env, expected, policy, seed: int, steps: int, atol: float) -> None:
+    """``policy`` acts as ``expected`` at every step of one episode of ``env`` (driven by ``policy``)."""
+    obs, _ = env.reset(seed=seed)
+    start = True
+    for _ in range(steps):
+        a_ref, _ = expected.predict(obs, episode_start=np.array([start]))
+        a, _ = policy.predict(obs, episode_start=np.array([start]))
+        np.testing.assert_allclose(a, a_ref, atol=atol)
+        start = False
+        obs, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            break
+
+
 def test_with_the_quintic_law_the_primitive_is_the_cartesian_quintic():
     env = gym.make("DualArmCarry-v0", action_mode="object")
     T = 1.2
     ref = QuinticCartesianPolicy(env, duration=T)
     prim = PrimitiveCarryPolicy(env, lambda obs: (T, SplineTimeLaw(QUINTIC_INNER)))
-    obs, _ = env.reset(seed=1_000_003)
-    start = True
-    for _ in range(80):
-        a_ref, _ = ref.predict(obs, episode_start=np.array([start]))
-        a, _ = prim.predict(obs, episode_start=np.array([start]))
-        np.testing.assert_allclose(a, a_ref, atol=1e-9)
-        start = False
-        obs, _, term, trunc, _ = env.step(a)
-        if term or trunc:
-            break
+    _assert_same_actions(env, ref, prim, seed=1_000_003, steps=80, atol=1e-9)
     env.close()
 
 
@@ -177,16 +182,7 @@ def test_a_zero_detour_is_the_straight_primitive():
     law = SplineTimeLaw([0.3, 0.6, 0.8])
     straight = PrimitiveCarryPolicy(env, lambda obs: (1.1, law))
     bent = PrimitiveCarryPolicy(env, lambda obs: Primitive(1.1, law, np.zeros(3), 0.2))
-    obs, _ = env.reset(seed=1_000_002)
-    start = True
-    for _ in range(70):
-        a, _ = straight.predict(obs, episode_start=np.array([start]))
-        b, _ = bent.predict(obs, episode_start=np.array([start]))
-        np.testing.assert_allclose(b, a, atol=1e-7)
-        start = False
-        obs, _, terminated, truncated, _ = env.step(a)
-        if terminated or truncated:
-            break
+    _assert_same_actions(env, straight, bent, seed=1_000_002, steps=70, atol=1e-7)
     env.close()
 
 

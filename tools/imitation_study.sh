@@ -52,5 +52,8 @@ rows = ["# The chunked fits of the ensemble-weight sweep (tools/imitation_study.
 for run in sys.argv[2:]:
     c = yaml.safe_load(Path(run, "config.yaml").read_text())
     rows.append(f"| {Path(run).name} | {c['chunk']['ensemble_k']} | {c['pairs']} | {c['bc']['epochs']} | {c['final_mse']:.6g} | {c['wall_time_s']} |")
-Path(sys.argv[1]).write_text("\n".join(rows) + "\n")
+out = Path(sys.argv[1])
+tmp = out.with_name(out.name + ".tmp")
+tmp.write_text("\n".join(rows) + "\n")
+tmp.replace(out)  # atomic: a stopped run leaves the old file whole
 PY

@@ -26,6 +26,7 @@ import numpy as np
 from scipy.interpolate import BSpline
 
 from dualarm_env.exceptions import InvalidInput
+from dualarm_env.planning.trajectory import quintic_time_scaling
 
 __all__ = ["DEGREE", "KNOTS", "QUINTIC_INNER", "QUINTIC_JERK_COST", "SplineTimeLaw", "plateau"]
 
@@ -107,8 +108,5 @@ def plateau(s: float, width: float) -> tuple[float, float, float]:
     if width < s < 1.0 - width:
         return 1.0, 0.0, 0.0
     rising = s <= width
-    x = (s if rising else 1.0 - s) / width
-    b = x**3 * (10.0 + x * (-15.0 + 6.0 * x))
-    db = 30.0 * x**2 * (1.0 - x) ** 2 / width
-    ddb = 60.0 * x * (1.0 - x) * (1.0 - 2.0 * x) / width**2
+    b, db, ddb = quintic_time_scaling(width, s if rising else 1.0 - s)  # S(x / width) and its derivatives
     return b, (db if rising else -db), ddb
